@@ -1,0 +1,36 @@
+"""Plain data for one sampled scene (what the `scene` artifact stores)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+
+@dataclass
+class SceneObject:
+    id: str  # corpus instance id
+    cls: str  # object class
+    split: str  # "train" | "test"
+    vertices: np.ndarray = field(repr=False)  # [V, 3] float32, object frame
+    faces: np.ndarray = field(repr=False)  # [F, 3] int32
+    world_from_object: np.ndarray = field(repr=False)  # [4, 4] float64
+
+    def mesh_world(self) -> trimesh.Trimesh:
+        mesh = trimesh.Trimesh(self.vertices.astype(np.float64), self.faces, process=False)
+        mesh.apply_transform(self.world_from_object)
+        return mesh
+
+
+@dataclass
+class SceneGeometry:
+    environment: str
+    objects: list[SceneObject]
+    obstacle_vertices: np.ndarray = field(repr=False)  # [V, 3] float32, world frame
+    obstacle_faces: np.ndarray = field(repr=False)  # [F, 3] int32
+
+    def obstacle_mesh(self) -> trimesh.Trimesh:
+        return trimesh.Trimesh(self.obstacle_vertices.astype(np.float64), self.obstacle_faces, process=False)
+
+    def object_meshes_world(self) -> list[trimesh.Trimesh]:
+        return [o.mesh_world() for o in self.objects]
