@@ -1,0 +1,180 @@
+"""A corpus: object classes, their instances, an instance-level train/test split, and sampling.
+
+Config (the Hydra `corpus` subtree):
+    {"name": "mugs_bowls", "classes": ["mug", "bowl"], "instances_per_class": 50,
+     "test_fraction": 0.2, "seed": 0}
+`classes` entries are class names or {"name": ..., **options} for classes that take options
+(real-mesh loaders); when `classes` is omitted the preset for `name` is used.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from components.corpus.registry import ObjectClass, make_object_class
+
+SPLITS = ("train", "test")
+# Named corpora and their default classes.
+CORPUS_PRESETS: dict[str, tuple[str, ...]] = {"mugs_bowls": ("mug", "bowl")}
+
+
+@dataclass(frozen=True)
+class CorpusInstance:
+    id: str  # e.g. "mug_007"
+    cls: str  # class name, e.g. "mug"
+    index: int  # index within its class
+    split: str  # "train" | "test"
+
+
+@dataclass(frozen=True)
+class ClassEntry:
+    name: str
+    options: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class CorpusConfig:
+    name: str
+    classes: tuple[ClassEntry, ...]
+    instances_per_class: int
+    test_fraction: float
+    seed: int
+
+    @classmethod
+    def from_dict(cls, cfg: dict) -> "CorpusConfig":
+        cfg = dict(cfg)
+        name = cfg.get("name")
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"corpus.name must be a non-empty string, got {name!r}")
+        raw_classes = cfg.get("classes")
+        if raw_classes is None:
+            if name not in CORPUS_PRESETS:
+                raise ValueError(f"corpus.name {name!r} has no preset classes (known: {sorted(CORPUS_PRESETS)}); "
+                                 "give corpus.classes")
+            raw_classes = list(CORPUS_PRESETS[name])
+        if isinstance(raw_classes, (str, bytes)) or len(raw_classes) == 0:
+            raise ValueError(f"corpus.classes must be a non-empty list, got {raw_classes!r}")
+        entries = []
+        for entry in raw_classes:
+            if isinstance(entry, str):
+                entries.append(ClassEntry(entry))
+            elif isinstance(entry, dict) and isinstance(entry.get("name"), str):
+                entries.append(ClassEntry(entry["name"], {k: v for k, v in entry.items() if k != "name"}))
+            else:
+                raise ValueError(f"corpus.classes entries must be names or {{'name': ...}} dicts, got {entry!r}")
+        names = [e.name for e in entries]
+        if len(set(names)) != len(names):
+            raise ValueError(f"corpus.classes has duplicate names: {names}")
+        n = cfg.get("instances_per_class", 50)
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+            # Two at least: every class needs an instance in each split.
+            raise ValueError(f"corpus.instances_per_class must be an integer >= 2, got {n!r}")
+        test_fraction = cfg.get("test_fraction", 0.2)
+        if isinstance(test_fraction, bool) or not isinstance(test_fraction, (int, float)) \
+                or not 0.0 < float(test_fraction) < 1.0:
+            raise ValueError(f"corpus.test_fraction must be a number in (0, 1), got {test_fraction!r}")
+        seed = cfg.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise ValueError(f"corpus.seed must be an integer, got {seed!r}")
+        return cls(name, tuple(entries), int(n), float(test_fraction), int(seed))
+
+
+def _stable_unit(*parts) -> float:
+    """Deterministic value in [0, 1) from a canonical string (never Python's salted hash())."""
+    digest = hashlib.sha256("/".join(str(p) for p in parts).encode()).digest()
+    return int.from_bytes(digest[:8], "little") / 2.0 ** 64
+
+
+class Corpus:
+    def __init__(self, config: CorpusConfig):
+        self.config = config
+        self.classes: dict[str, ObjectClass] = {e.name: make_object_class(e.name, e.options) for e in config.classes}
+        n = config.instances_per_class
+        for object_class in self.classes.values():
+            if object_class.max_instances is not None and n > object_class.max_instances:
+                raise ValueError(f"corpus.instances_per_class={n} exceeds the {object_class.max_instances} "
+                                 f"instances of class {object_class.name!r}")
+        width = max(3, len(str(n - 1)))
+        # Exactly round(test_fraction * n) test instances per class (at least 1, at most n - 1), chosen
+        # by ranking a hash of (seed, class, index): deterministic and independent of other classes.
+        n_test = min(max(int(round(config.test_fraction * n)), 1), n - 1)
+        self._by_split: dict[str, dict[str, list[CorpusInstance]]] = {s: {} for s in SPLITS}
+        self._by_id: dict[str, CorpusInstance] = {}
+        for name in self.classes:
+            keys = np.array([_stable_unit("reachfcn/corpus/split", config.seed, name, i) for i in range(n)])
+            is_test = np.zeros(n, dtype=bool)
+            is_test[np.argsort(keys, kind="stable")[:n_test]] = True
+            for split in SPLITS:
+                self._by_split[split][name] = []
+            for i in range(n):
+                instance = CorpusInstance(f"{name}_{i:0{width}d}", name, i, "test" if is_test[i] else "train")
+                self._by_split[instance.split][name].append(instance)
+                self._by_id[instance.id] = instance
+        self._arrays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    @classmethod
+    def from_config(cls, cfg: dict) -> "Corpus":
+        return cls(CorpusConfig.from_dict(cfg))
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    @property
+    def class_names(self) -> list[str]:
+        return list(self.classes)
+
+    def _check_split(self, split: str) -> None:
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+
+    def instances(self, split: str, cls: str | None = None) -> list[CorpusInstance]:
+        """The split's instances, class by class in config order (or of one class)."""
+        self._check_split(split)
+        if cls is not None:
+            if cls not in self.classes:
+                raise ValueError(f"unknown class {cls!r}; corpus classes: {self.class_names}")
+            return list(self._by_split[split][cls])
+        return [inst for name in self.classes for inst in self._by_split[split][name]]
+
+    def instance(self, instance_id: str) -> CorpusInstance:
+        if instance_id not in self._by_id:
+            raise ValueError(f"unknown instance id {instance_id!r} in corpus {self.name!r}")
+        return self._by_id[instance_id]
+
+    def _resolve(self, instance: CorpusInstance | str) -> CorpusInstance:
+        return self.instance(instance if isinstance(instance, str) else instance.id)
+
+    def mesh_arrays(self, instance: CorpusInstance | str) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices float32 [V, 3], faces int32 [F, 3]) in the object frame; cached and read-only."""
+        inst = self._resolve(instance)
+        if inst.id not in self._arrays:
+            vertices, faces = self.classes[inst.cls].arrays(inst.id)
+            vertices = np.array(vertices, dtype=np.float32)
+            faces = np.array(faces, dtype=np.int32)
+            vertices.flags.writeable = False
+            faces.flags.writeable = False
+            self._arrays[inst.id] = (vertices, faces)
+        return self._arrays[inst.id]
+
+    def mesh(self, instance: CorpusInstance | str) -> trimesh.Trimesh:
+        """A fresh Trimesh (safe to mutate) of the cached arrays; vertices are float32 values."""
+        vertices, faces = self.mesh_arrays(instance)
+        return trimesh.Trimesh(vertices.astype(np.float64), faces.copy(), process=False)
+
+    def sample(self, split: str, n: int, rng: np.random.Generator) -> list[CorpusInstance]:
+        """n instances with replacement: a uniform class, then a uniform instance of it in the split."""
+        self._check_split(split)
+        if n < 0:
+            raise ValueError(f"sample size must be >= 0, got {n}")
+        names = self.class_names
+        class_index = rng.integers(len(names), size=n)
+        unit = rng.random(n)  # batched draw; scaled per class below
+        out = []
+        for c, u in zip(class_index, unit):
+            pool = self._by_split[split][names[c]]
+            out.append(pool[min(int(u * len(pool)), len(pool) - 1)])
+        return out

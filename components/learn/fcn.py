@@ -1,0 +1,125 @@
+"""VGG16 backbone with an FCN-8s head predicting a per-pixel reachability logit.
+
+Layout (Long et al. 2015, FCN-8s, on Simonyan & Zisserman's VGG16 conv layout):
+    input BatchNorm -> pad to a multiple of 32
+    block1: 2 x conv3x3(64w)  -> pool/2     (pool1)
+    block2: 2 x conv3x3(128w) -> pool/2     (pool2)
+    block3: 3 x conv3x3(256w) -> pool/2     (pool3, stride 8)
+    block4: 3 x conv3x3(512w) -> pool/2     (pool4, stride 16)
+    block5: 3 x conv3x3(512w) -> pool/2     (pool5, stride 32)
+    score5 = 1x1(pool5); up2(score5) + 1x1(pool4) -> up2 -> + 1x1(pool3) -> up8 -> crop to H x W
+Every conv is followed by ReLU then BatchNorm2d (the project's choice: normalise after each activation).
+
+Upsampling uses transposed convolutions initialised to bilinear interpolation (the 2x ones learnable, the
+final 8x one fixed) rather than F.interpolate, because bilinear interpolate has no deterministic CUDA
+backward and training runs with torch.use_deterministic_algorithms(True).
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+VGG16_BLOCKS: tuple[tuple[int, int], ...] = ((2, 64), (2, 128), (3, 256), (3, 512), (3, 512))  # (n_convs, channels)
+TOTAL_STRIDE = 32  # five 2x2 pools
+MIN_CHANNELS = 4
+
+
+def scaled_channels(channels: int, width: float) -> int:
+    return max(MIN_CHANNELS, int(round(channels * width)))
+
+
+def bilinear_kernel(factor: int) -> Tensor:
+    """[2f, 2f] kernel that, as conv_transpose(stride=f, padding=f/2), is half-pixel bilinear upsampling."""
+    size = 2 * factor
+    center = factor - 0.5  # even kernel: the centre lies between two taps
+    taps = 1.0 - torch.abs(torch.arange(size, dtype=torch.float32) - center) / factor
+    return taps[:, None] * taps[None, :]
+
+
+class VGG16FCN(nn.Module):
+    """Fully convolutional reachability net: x [B, in_channels, H, W] (raw units) -> logits [B, 1, H, W]."""
+
+    def __init__(self, in_channels: int = 8, width: float = 1.0):
+        super().__init__()
+        if in_channels < 1:
+            raise ValueError(f"in_channels must be >= 1, got {in_channels}")
+        if not width > 0:
+            raise ValueError(f"width must be > 0, got {width}")
+        self.in_channels = int(in_channels)
+        self.width = float(width)
+        # Raw metres / radians / sentinel values go in; a BatchNorm learns per-channel centring and scale
+        # from the data, so no hand-tuned constants are needed (and it stays right if channel ranges change).
+        self.input_norm = nn.BatchNorm2d(self.in_channels)
+
+        blocks = []
+        c_in = self.in_channels
+        for n_convs, channels in VGG16_BLOCKS:
+            c_out = scaled_channels(channels, self.width)
+            layers: list[nn.Module] = []
+            for _ in range(n_convs):
+                layers += [nn.Conv2d(c_in, c_out, 3, padding=1), nn.ReLU(inplace=True), nn.BatchNorm2d(c_out)]
+                c_in = c_out
+            layers.append(nn.MaxPool2d(2, 2))
+            blocks.append(nn.Sequential(*layers))
+        self.blocks = nn.ModuleList(blocks)
+
+        c3, c4, c5 = (scaled_channels(c, self.width) for _, c in VGG16_BLOCKS[2:])
+        self.score_pool3 = nn.Conv2d(c3, 1, 1)
+        self.score_pool4 = nn.Conv2d(c4, 1, 1)
+        self.score_pool5 = nn.Conv2d(c5, 1, 1)
+        self.up2_pool5 = nn.ConvTranspose2d(1, 1, 4, stride=2, padding=1, bias=False)
+        self.up2_pool4 = nn.ConvTranspose2d(1, 1, 4, stride=2, padding=1, bias=False)
+        self.register_buffer("up8_kernel", bilinear_kernel(8)[None, None], persistent=False)  # [1, 1, 16, 16]
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        for module in self.modules():
+            if isinstance(module, nn.Conv2d):
+                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+                nn.init.zeros_(module.bias)
+        # FCN-8s: skip scores start at zero so training begins from the coarse (pool5) prediction.
+        for score in (self.score_pool3, self.score_pool4):
+            nn.init.zeros_(score.weight)
+        nn.init.normal_(self.score_pool5.weight, std=0.01)
+        with torch.no_grad():
+            for up in (self.up2_pool5, self.up2_pool4):
+                up.weight.copy_(bilinear_kernel(2)[None, None])
+
+    def config(self) -> dict:
+        """JSON-safe constructor arguments: `VGG16FCN(**model.config())` rebuilds the architecture."""
+        return {"in_channels": self.in_channels, "width": self.width}
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.ndim != 4 or x.shape[1] != self.in_channels:
+            raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
+        h, w = x.shape[-2:]
+        x = self.input_norm(x)  # [B, C, H, W]
+        # Pad after normalising so the padding is 0 = the channel mean, i.e. an uninformative value.
+        pad_h, pad_w = (-h) % TOTAL_STRIDE, (-w) % TOTAL_STRIDE
+        x = F.pad(x, (0, pad_w, 0, pad_h))  # [B, C, Hp, Wp], Hp, Wp multiples of 32
+
+        pools = []
+        for block in self.blocks:
+            x = block(x)
+            pools.append(x)
+        pool3, pool4, pool5 = pools[2:]  # strides 8, 16, 32
+
+        score: Tensor = upsample_edge_clamped(self.up2_pool5, self.score_pool5(pool5), 2)  # [B, 1, Hp/16, Wp/16]
+        score = upsample_edge_clamped(self.up2_pool4, score + self.score_pool4(pool4), 2)  # [B, 1, Hp/8, Wp/8]
+        score = score + self.score_pool3(pool3)
+        up8 = lambda s: F.conv_transpose2d(s, self.up8_kernel, stride=8, padding=4)  # noqa: E731
+        score = upsample_edge_clamped(up8, score, 8)  # [B, 1, Hp, Wp]
+        return score[..., :h, :w]  # [B, 1, H, W]
+
+
+def upsample_edge_clamped(transposed_conv, score: Tensor, factor: int) -> Tensor:
+    """Apply a stride-`factor` transposed conv to score [B, C, h, w] -> [B, C', factor h, factor w].
+
+    A plain transposed conv sees zeros beyond the border and so shrinks the outermost output pixels towards
+    0; padding by one replicated pixel first and cropping it away reproduces edge-clamped bilinear
+    interpolation (F.interpolate, align_corners=False) exactly when the kernel is bilinear.
+    """
+    h, w = score.shape[-2:]
+    up = transposed_conv(F.pad(score, (1, 1, 1, 1), mode="replicate"))  # [B, C', factor (h+2), factor (w+2)]
+    return up[..., factor:factor * (h + 1), factor:factor * (w + 1)]

@@ -1,0 +1,148 @@
+"""Lightning wrappers: the reachability training module and an in-memory scene data module."""
+from __future__ import annotations
+
+import math
+
+import lightning as L
+import numpy as np
+import torch
+from torch import Tensor
+from torch.utils.data import DataLoader, TensorDataset
+
+from components.evaluate.metrics import ReachabilityMetrics
+from components.learn.encode import N_CHANNELS
+from components.learn.fcn import VGG16FCN
+from components.learn.focal import sigmoid_focal_loss
+
+
+def check_scene_arrays(x: np.ndarray, y: np.ndarray, mask: np.ndarray, name: str = "train") -> None:
+    """Shapes and dtypes of a stack of encoded scenes: x [N, 8, H, W] float32, y [N, H, W] uint8, mask bool."""
+    if not isinstance(x, np.ndarray) or x.ndim != 4 or x.shape[1] != N_CHANNELS:
+        raise ValueError(f"{name} x must be a numpy array [N, {N_CHANNELS}, H, W], got "
+                         f"{getattr(x, 'shape', type(x))}")
+    n, _, h, w = x.shape
+    if n == 0:
+        raise ValueError(f"{name} set is empty")
+    if x.dtype != np.float32:
+        raise ValueError(f"{name} x must be float32, got {x.dtype}")
+    if not isinstance(y, np.ndarray) or y.shape != (n, h, w) or y.dtype != np.uint8:
+        raise ValueError(f"{name} y must be a uint8 array of shape {(n, h, w)}, got "
+                         f"{getattr(y, 'dtype', type(y))} {getattr(y, 'shape', '')}")
+    if not isinstance(mask, np.ndarray) or mask.shape != (n, h, w) or mask.dtype != np.bool_:
+        raise ValueError(f"{name} mask must be a bool array of shape {(n, h, w)}, got "
+                         f"{getattr(mask, 'dtype', type(mask))} {getattr(mask, 'shape', '')}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} x contains NaN or inf")
+
+
+def _tensor(a: np.ndarray) -> Tensor:
+    """Share memory with the numpy array where torch allows it (writable, contiguous); copy otherwise."""
+    a = np.ascontiguousarray(a)
+    return torch.from_numpy(a) if a.flags.writeable else torch.from_numpy(a.copy())
+
+
+class SceneDataModule(L.LightningDataModule):
+    """In-memory scenes; the training set is reshuffled every epoch by a generator seeded with `seed`."""
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, mask: np.ndarray, batch_size: int, seed: int,
+                 val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None):
+        super().__init__()
+        check_scene_arrays(x, y, mask, "train")
+        if val is not None:
+            check_scene_arrays(*val, name="val")
+        self.batch_size = int(batch_size)
+        self.seed = int(seed)
+        self.train_set = TensorDataset(_tensor(x), _tensor(y), _tensor(mask))
+        self.val_set = None if val is None else TensorDataset(*(_tensor(a) for a in val))
+
+    def train_dataloader(self) -> DataLoader:
+        # One generator for the whole fit: each epoch draws the next permutation from it, so the order
+        # differs between epochs yet is a pure function of the seed. Workers = 0 keeps it in-process.
+        generator = torch.Generator().manual_seed(self.seed)
+        return DataLoader(self.train_set, batch_size=self.batch_size, shuffle=True, generator=generator,
+                          num_workers=0)
+
+    def val_dataloader(self) -> DataLoader | list:
+        if self.val_set is None:
+            return []
+        return DataLoader(self.val_set, batch_size=self.batch_size, shuffle=False, num_workers=0)
+
+
+class ReachabilityModule(L.LightningModule):
+    """VGG16FCN trained with sigmoid focal loss and SGD with momentum.
+
+    targeted=True: the loss averages over proposal pixels only (the method); False: over every pixel
+    (the ablation, in which non-proposal pixels count as "unreachable"). Validation always scores the
+    thresholded prediction on proposal pixels. `history` collects one dict per training epoch.
+    """
+
+    def __init__(self, model_config: dict, lr: float, momentum: float, weight_decay: float, alpha: float,
+                 gamma: float, targeted: bool):
+        super().__init__()
+        self.save_hyperparameters()  # written to the CSV logger's hparams.yaml
+        self.model = VGG16FCN(**model_config)
+        self.history: list[dict] = []
+        self._train_loss_sum = 0.0
+        self._train_scenes = 0
+        self._val_loss_sum = 0.0
+        self._val_scenes = 0
+        self._val_counts = torch.zeros(4, dtype=torch.long)  # tp, fp, tn, fn
+        self._pending_val: dict = {}
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.model(x)  # [B, 1, H, W] logits
+
+    def _loss(self, logits: Tensor, y: Tensor, mask: Tensor) -> Tensor:
+        hp = self.hparams
+        return sigmoid_focal_loss(logits, y.to(logits.dtype), alpha=hp.alpha, gamma=hp.gamma,
+                                  mask=mask if hp.targeted else None)
+
+    def training_step(self, batch, batch_idx: int) -> Tensor:
+        x, y, mask = batch  # [B, 8, H, W] float32, [B, H, W] uint8, [B, H, W] bool
+        logits = self.model(x)[:, 0]  # [B, H, W]
+        loss = self._loss(logits, y, mask)
+        n = x.shape[0]
+        self.log("train_loss", loss, on_step=True, on_epoch=True, batch_size=n)
+        self._train_loss_sum += float(loss.detach()) * n
+        self._train_scenes += n
+        return loss
+
+    def validation_step(self, batch, batch_idx: int) -> None:
+        x, y, mask = batch
+        logits = self.model(x)[:, 0]  # [B, H, W]
+        loss = self._loss(logits, y, mask)
+        n = x.shape[0]
+        self.log("val_loss", loss, on_step=False, on_epoch=True, batch_size=n)
+        self._val_loss_sum += float(loss) * n
+        self._val_scenes += n
+        predicted = logits[mask] >= 0.0  # sigmoid(logit) >= 0.5
+        actual = y[mask].bool()
+        counts = torch.stack([(predicted & actual).sum(), (predicted & ~actual).sum(),
+                              (~predicted & ~actual).sum(), (~predicted & actual).sum()])
+        self._val_counts += counts.cpu()
+
+    def on_validation_epoch_end(self) -> None:
+        if self._val_scenes == 0:
+            return
+        metrics = ReachabilityMetrics.from_counts(*self._val_counts.tolist())
+        for key in ("accuracy", "safety", "recall"):
+            value = getattr(metrics, key)
+            if not math.isnan(value):
+                self.log(f"val_{key}", value)
+        self._pending_val = {"val_loss": self._val_loss_sum / self._val_scenes,
+                             **{f"val_{k}": v for k, v in metrics.to_dict().items()}}
+        self._val_loss_sum, self._val_scenes = 0.0, 0
+        self._val_counts.zero_()
+
+    def on_train_epoch_end(self) -> None:
+        # Validation (when present) has already run for this epoch, so its results are in _pending_val.
+        entry = {"epoch": int(self.current_epoch),
+                 "train_loss": self._train_loss_sum / max(self._train_scenes, 1)}
+        entry.update(self._pending_val)
+        self.history.append(entry)
+        self._train_loss_sum, self._train_scenes, self._pending_val = 0.0, 0, {}
+
+    def configure_optimizers(self):
+        hp = self.hparams
+        return torch.optim.SGD(self.model.parameters(), lr=hp.lr, momentum=hp.momentum,
+                               weight_decay=hp.weight_decay)

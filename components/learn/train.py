@@ -1,0 +1,263 @@
+"""Train the reachability FCN on in-memory encoded scenes, serialise weights, and predict probabilities."""
+from __future__ import annotations
+
+import dataclasses
+import io
+import logging
+import os
+import time
+import warnings
+from collections.abc import Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import lightning as L
+import numpy as np
+import torch
+from lightning.pytorch.loggers import CSVLogger
+from torch import nn
+
+from components.learn.fcn import VGG16FCN
+from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
+
+DEVICES = ("cpu", "cuda")
+
+
+@dataclass(frozen=True)
+class TrainParams:
+    width: float = 1.0  # channel multiplier of the VGG16 backbone
+    max_epochs: int = 30
+    batch_size: int = 5
+    lr: float = 0.01
+    momentum: float = 0.9
+    weight_decay: float = 5e-4
+    alpha: float = 0.25  # focal-loss class weight of the positive ("reachable") class; < 0 disables it
+    gamma: float = 2.0  # focal-loss focusing exponent
+    targeted: bool = True  # loss on proposal pixels only; False = over all pixels (the ablation)
+    seed: int = 0
+    num_threads: int | None = None  # torch intra-op threads during training; None leaves torch's setting
+
+    def __post_init__(self):
+        if not self.width > 0:
+            raise ValueError(f"width must be > 0, got {self.width}")
+        for name in ("max_epochs", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not self.lr > 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}")
+        if not 0 <= self.momentum < 1:
+            raise ValueError(f"momentum must be in [0, 1), got {self.momentum}")
+        if self.weight_decay < 0:
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
+        if self.alpha > 1:
+            raise ValueError(f"alpha must be <= 1 (negative disables class weighting), got {self.alpha}")
+        if self.gamma < 0:
+            raise ValueError(f"gamma must be >= 0, got {self.gamma}")
+        if self.num_threads is not None and self.num_threads < 1:
+            raise ValueError(f"num_threads must be >= 1 or None, got {self.num_threads}")
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "TrainParams":
+        """Build from a config mapping; missing keys take defaults, unknown keys are an error."""
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - set(fields))
+        if unknown:
+            raise ValueError(f"unknown TrainParams key(s): {', '.join(map(repr, unknown))}; "
+                             f"allowed: {', '.join(fields)}")
+        kwargs = {}
+        for key, value in d.items():
+            kwargs[key] = _coerce(key, value)
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+_INT_FIELDS = {"max_epochs", "batch_size", "seed"}
+_FLOAT_FIELDS = {"width", "lr", "momentum", "weight_decay", "alpha", "gamma"}
+
+
+def _coerce(key: str, value):
+    """Config files give ints where floats are meant (lr: 1) and vice versa; accept only lossless cases."""
+    if key == "targeted":
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"TrainParams.targeted must be a bool, got {value!r}")
+        return bool(value)
+    if key == "num_threads" and value is None:
+        return None
+    if key in _INT_FIELDS or key == "num_threads":
+        if isinstance(value, (bool, np.bool_)) or not float(value).is_integer():
+            raise ValueError(f"TrainParams.{key} must be an integer, got {value!r}")
+        return int(value)
+    if key in _FLOAT_FIELDS:
+        if isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"TrainParams.{key} must be a number, got {value!r}")
+        return float(value)
+    raise AssertionError(f"unhandled TrainParams field {key}")  # every field is listed above
+
+
+@dataclass
+class TrainResult:
+    state_dict: dict[str, np.ndarray]  # model weights and BatchNorm buffers, on CPU
+    model_config: dict  # VGG16FCN(**model_config) rebuilds the architecture
+    history: list[dict]  # one dict per epoch: epoch, train_loss (+ val_loss, val_accuracy, ... with val)
+    seconds: float  # wall time of Trainer.fit
+    params: dict = field(default_factory=dict)  # the TrainParams used
+    metrics_csv: str | None = None  # the CSV logger's training curves
+
+
+def build_model(model_config: Mapping) -> VGG16FCN:
+    allowed = {"in_channels", "width"}
+    unknown = sorted(set(model_config) - allowed)
+    if unknown:
+        raise ValueError(f"unknown model_config key(s): {', '.join(map(repr, unknown))}; allowed: {sorted(allowed)}")
+    return VGG16FCN(**model_config)
+
+
+def state_dict_to_bytes(state_dict: Mapping) -> bytes:
+    """torch.save of {name: tensor}; numpy arrays are converted. Loadable with weights_only=True."""
+    tensors = {str(k): (v.detach().cpu() if isinstance(v, torch.Tensor) else torch.from_numpy(np.array(v)))
+               for k, v in state_dict.items()}
+    buffer = io.BytesIO()
+    torch.save(tensors, buffer)
+    return buffer.getvalue()
+
+
+def load_state_dict_bytes(b: bytes) -> dict[str, np.ndarray]:
+    """Inverse of state_dict_to_bytes; weights_only=True refuses anything but tensors and plain containers."""
+    loaded = torch.load(io.BytesIO(b), map_location="cpu", weights_only=True)
+    if not isinstance(loaded, dict) or not all(isinstance(v, torch.Tensor) for v in loaded.values()):
+        raise ValueError("bytes do not hold a {name: tensor} state dict")
+    return {k: v.numpy() for k, v in loaded.items()}
+
+
+def _state_dict_numpy(model: nn.Module) -> dict[str, np.ndarray]:
+    return {k: v.detach().cpu().numpy().copy() for k, v in model.state_dict().items()}
+
+
+def _check_device(device: str) -> str:
+    if device not in DEVICES:
+        raise ValueError(f"device must be one of {DEVICES}, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device='cuda' requested but torch.cuda.is_available() is False")
+    return device
+
+
+@contextmanager
+def _torch_global_state(num_threads: int | None):
+    """Lightning's deterministic=True and set_num_threads are process-wide; put them back afterwards."""
+    threads = torch.get_num_threads()
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    warn_only = torch.is_deterministic_algorithms_warn_only_enabled()
+    cudnn_benchmark = torch.backends.cudnn.benchmark
+    if num_threads is not None:
+        torch.set_num_threads(num_threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
+        torch.backends.cudnn.benchmark = cudnn_benchmark
+
+
+@contextmanager
+def _quiet_lightning():
+    """Silence Lightning's banner lines and the 'few workers' hint (num_workers=0 is deliberate)."""
+    names = ("lightning.pytorch.utilities.rank_zero", "lightning.pytorch.accelerators.cuda",
+             "lightning.fabric.utilities.seed")
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.WARNING)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+            warnings.filterwarnings("ignore", message=".*The number of training batches.*")
+            yield
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
+
+
+def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
+              val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu") -> TrainResult:
+    """Train a fresh VGG16FCN on scenes x [N, 8, H, W] float32, y [N, H, W] uint8, mask [N, H, W] bool.
+
+    Deterministic: the same inputs, params and device give bit-identical weights on CPU (weights drawn after
+    torch.manual_seed(params.seed); epoch shuffles from a generator seeded with params.seed). Training
+    curves go to <log_dir>/metrics.csv; no checkpoints are written.
+    """
+    if not isinstance(params, TrainParams):
+        raise TypeError(f"params must be a TrainParams, got {type(params).__name__}")
+    device = _check_device(device)
+    check_scene_arrays(x, y, mask, "train")
+    if val is not None:
+        check_scene_arrays(*val, name="val")  # its H, W may differ from the training set's: the net is an FCN
+    model_config = {"in_channels": int(x.shape[1]), "width": float(params.width)}
+    log_dir = os.fspath(log_dir)
+    os.makedirs(log_dir, exist_ok=True)
+
+    with _torch_global_state(params.num_threads), _quiet_lightning():
+        torch.manual_seed(params.seed)  # fixes the weight initialisation
+        module = ReachabilityModule(model_config, lr=params.lr, momentum=params.momentum,
+                                    weight_decay=params.weight_decay, alpha=params.alpha, gamma=params.gamma,
+                                    targeted=params.targeted)
+        data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val)
+        logger = CSVLogger(save_dir=log_dir, name="", version="")
+        trainer = L.Trainer(accelerator=device, devices=1, max_epochs=params.max_epochs, deterministic=True,
+                            logger=logger, log_every_n_steps=1, enable_checkpointing=False,
+                            enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
+                            limit_val_batches=1.0 if val is not None else 0)
+        start = time.perf_counter()
+        trainer.fit(module, datamodule=data)
+        seconds = time.perf_counter() - start
+        logger.finalize("success")
+
+    metrics_csv = os.path.join(logger.log_dir, "metrics.csv")
+    return TrainResult(state_dict=_state_dict_numpy(module.model), model_config=model_config,
+                       history=list(module.history), seconds=seconds, params=params.to_dict(),
+                       metrics_csv=metrics_csv if os.path.exists(metrics_csv) else None)
+
+
+def _resolve_model(model_or_state, model_config: Mapping | None) -> nn.Module:
+    if isinstance(model_or_state, nn.Module):
+        return model_or_state
+    if model_config is None:
+        raise ValueError("model_config is required when passing weights rather than a model")
+    if isinstance(model_or_state, (bytes, bytearray)):
+        model_or_state = load_state_dict_bytes(bytes(model_or_state))
+    if not isinstance(model_or_state, Mapping):
+        raise TypeError(f"expected a VGG16FCN, a state dict or its bytes, got {type(model_or_state).__name__}")
+    model = build_model(model_config)
+    state = {k: torch.as_tensor(np.asarray(v)) if not isinstance(v, torch.Tensor) else v
+             for k, v in model_or_state.items()}
+    model.load_state_dict(state, strict=True)
+    return model
+
+
+def predict_proba(model_or_state, model_config: Mapping | None, x: np.ndarray, batch_size: int = 5,
+                  device: str = "cpu") -> np.ndarray:
+    """Reachability probability p [N, H, W] float32 for scenes x [N, 8, H, W], in eval mode without grad.
+
+    model_or_state: a VGG16FCN (moved to `device`; its train/eval mode is restored afterwards), a state
+    dict {name: array or tensor}, or the bytes of state_dict_to_bytes (these two need model_config).
+    """
+    device = _check_device(device)
+    x = np.asarray(x)
+    if x.ndim != 4:
+        raise ValueError(f"x must be [N, C, H, W], got shape {x.shape}")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    model = _resolve_model(model_or_state, model_config)
+    was_training = model.training
+    model.to(device).eval()
+    out = np.empty((x.shape[0], x.shape[2], x.shape[3]), dtype=np.float32)
+    try:
+        with torch.no_grad():
+            for start in range(0, x.shape[0], batch_size):
+                xb = torch.from_numpy(np.ascontiguousarray(x[start:start + batch_size], dtype=np.float32))
+                logits = model(xb.to(device))  # [b, 1, H, W]
+                out[start:start + xb.shape[0]] = torch.sigmoid(logits[:, 0]).cpu().numpy()
+    finally:
+        model.train(was_training)
+    return out

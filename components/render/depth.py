@@ -1,0 +1,109 @@
+"""Depth images of a scene (environment and objects, never the robot) in metres along the camera z axis.
+
+Two backends with one convention (the contract's pixel-centre rays): pybullet's TinyRenderer, and
+embree ray casting through trimesh."""
+from __future__ import annotations
+
+import os
+import tempfile
+import threading
+
+import numpy as np
+import trimesh
+
+from components.world.camera import Camera
+from components.world.scene import SceneGeometry
+
+_PYBULLET_LOCK = threading.Lock()  # pybullet's C client is not safe to drive from several threads at once
+TINY_RENDERER_PIXEL_OFFSET = (-0.5, 0.5)
+GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL looks down -z with +y up
+
+
+def projection_matrix(camera: Camera, near: float, far: float, pixel_offset: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """OpenGL projection that maps pixel (u, v)'s centre ray onto the centre of pixel (u, v).
+
+    pixel_offset shifts the principal point to undo a rasteriser's own sampling offset."""
+    w, h = camera.width, camera.height
+    cx, cy = camera.cx + pixel_offset[0], camera.cy + pixel_offset[1]
+    return np.array([
+        [2 * camera.fx / w, 0.0, 1 - 2 * cx / w, 0.0],
+        [0.0, 2 * camera.fy / h, 2 * cy / h - 1, 0.0],
+        [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+        [0.0, 0.0, -1.0, 0.0],
+    ])
+
+
+def render_depth_pybullet(scene: SceneGeometry, camera: Camera, near: float = 0.05, far: float = 4.0) -> np.ndarray:
+    """TinyRenderer in a private DIRECT client. Returns depth [H, W] float32, 0 where nothing is hit."""
+    import pybullet
+
+    meshes = [scene.obstacle_mesh()] + scene.object_meshes_world()
+    view = GL_FROM_CV @ np.linalg.inv(camera.world_from_camera)
+    # TinyRenderer samples half a pixel off the contract's centres (measured against ray casting).
+    proj = projection_matrix(camera, near, far, pixel_offset=TINY_RENDERER_PIXEL_OFFSET)
+    with _PYBULLET_LOCK, tempfile.TemporaryDirectory(prefix="reachfcn-render-") as tmp:
+        client = pybullet.connect(pybullet.DIRECT)
+        try:
+            for i, mesh in enumerate(meshes):
+                # Meshes go through .obj files: createVisualShape's inline vertex arrays are size-capped.
+                path = os.path.join(tmp, f"mesh{i}.obj")
+                mesh.export(path, file_type="obj", include_normals=False, include_color=False, include_texture=False)
+                shape = pybullet.createVisualShape(pybullet.GEOM_MESH, fileName=path, physicsClientId=client)
+                pybullet.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=client)
+            _, _, _, depth_buffer, _ = pybullet.getCameraImage(
+                camera.width, camera.height, viewMatrix=view.T.reshape(-1).tolist(),
+                projectionMatrix=proj.T.reshape(-1).tolist(), renderer=pybullet.ER_TINY_RENDERER,
+                flags=pybullet.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
+        finally:
+            pybullet.disconnect(client)
+    buffer = np.asarray(depth_buffer, dtype=np.float64).reshape(camera.height, camera.width)
+    depth = far * near / (far - (far - near) * buffer)
+    # The cleared buffer reads 0.99999994, not 1: anything at the far plane is "no return".
+    depth[buffer >= 1.0 - 1e-6] = 0.0
+    return depth.astype(np.float32)
+
+
+def raycast_hits(meshes: list[trimesh.Trimesh], camera: Camera):
+    """First hit of every pixel-centre ray against the meshes (world frame).
+
+    Returns (t [H*W] distance along the unnormalised z=1 ray, mesh_index [H*W] (-1: miss),
+    face_index [H*W], points_world [H*W, 3])."""
+    rays_cam = camera.pixel_rays().reshape(-1, 3)
+    rot, eye = camera.world_from_camera[:3, :3], camera.world_from_camera[:3, 3]
+    directions = rays_cam @ rot.T
+    n = directions.shape[0]
+    best_t = np.full(n, np.inf)
+    best_mesh = np.full(n, -1, dtype=np.int64)
+    best_face = np.full(n, -1, dtype=np.int64)
+    origins = np.broadcast_to(eye, directions.shape)
+    for i, mesh in enumerate(meshes):
+        intersector = trimesh.ray.ray_pyembree.RayMeshIntersector(mesh)
+        faces, rays, points = intersector.intersects_id(origins, directions, multiple_hits=False,
+                                                        return_locations=True)
+        if len(rays) == 0:
+            continue
+        # Distance in units of the z = 1 ray is exactly the camera-frame depth of the hit.
+        t = (
+            np.einsum("ij,ij->i", points - eye, directions[rays]) / np.einsum("ij,ij->i", directions[rays], directions[rays]))
+        closer = t < best_t[rays]
+        best_t[rays[closer]] = t[closer]
+        best_mesh[rays[closer]] = i
+        best_face[rays[closer]] = faces[closer]
+    points_world = eye + directions * np.where(np.isfinite(best_t), best_t, 0.0)[:, None]
+    return best_t, best_mesh, best_face, points_world
+
+
+def render_depth_raycast(scene: SceneGeometry, camera: Camera, near: float = 0.05, far: float = 4.0) -> np.ndarray:
+    meshes = [scene.obstacle_mesh()] + scene.object_meshes_world()
+    t, _, _, _ = raycast_hits(meshes, camera)
+    depth = np.where(np.isfinite(t) & (t >= near) & (t <= far), t, 0.0)
+    return depth.reshape(camera.height, camera.width).astype(np.float32)
+
+
+def render_depth(scene: SceneGeometry, camera: Camera, backend: str = "pybullet", near: float = 0.05,
+                 far: float = 4.0) -> np.ndarray:
+    if backend == "pybullet":
+        return render_depth_pybullet(scene, camera, near, far)
+    if backend == "raycast":
+        return render_depth_raycast(scene, camera, near, far)
+    raise ValueError(f"render.backend={backend!r}: must be 'pybullet' or 'raycast'")

@@ -1,0 +1,70 @@
+"""Environment registry, scene sampling entry point, and per-scene seeds.
+
+An environment (tabletop; later box) is registered by name with a `from_dict(cfg) -> Environment`
+factory; its module is imported on first use (BUILTIN_ENVIRONMENT_MODULES), so adding one is a new
+module plus one line here.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+from typing import Callable, Protocol
+
+import numpy as np
+
+from components.corpus import SPLITS, Corpus
+from components.world.scene import SceneGeometry
+
+BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop"}
+
+
+class Environment(Protocol):
+    name: str
+
+    def obstacle_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices float32 [V, 3], faces int32 [F, 3]) of the environment in the world frame."""
+
+    def sample_scene(self, corpus: Corpus, n_objects: int, split: str, rng: np.random.Generator) -> SceneGeometry:
+        ...
+
+
+_FACTORIES: dict[str, Callable[[dict], Environment]] = {}
+
+
+def register_environment(name: str, from_dict: Callable[[dict], Environment]) -> None:
+    if name in _FACTORIES and _FACTORIES[name] is not from_dict:
+        raise ValueError(f"environment {name!r} is already registered")
+    _FACTORIES[name] = from_dict
+
+
+def make_environment(environment_cfg: dict) -> Environment:
+    name = environment_cfg.get("name") if isinstance(environment_cfg, dict) else None
+    if name in BUILTIN_ENVIRONMENT_MODULES:
+        importlib.import_module(BUILTIN_ENVIRONMENT_MODULES[name])
+    if name not in _FACTORIES:
+        known = sorted(set(_FACTORIES) | set(BUILTIN_ENVIRONMENT_MODULES))
+        raise ValueError(f"environment.name: unknown environment {name!r}; known: {known}")
+    return _FACTORIES[name](environment_cfg)
+
+
+def check_n_objects(n_objects) -> int:
+    if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) or n_objects < 1:
+        raise ValueError(f"scene.n_objects must be an integer >= 1, got {n_objects!r}")
+    return int(n_objects)
+
+
+def sample_scene(environment_cfg: dict, corpus: Corpus, n_objects: int, split: str, seed: int) -> SceneGeometry:
+    """One scene: n objects of `split` placed in the environment; a pure function of its arguments."""
+    n_objects = check_n_objects(n_objects)
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    environment = make_environment(environment_cfg)
+    return environment.sample_scene(corpus, n_objects, split, np.random.default_rng(seed))
+
+
+def scene_seed(experiment_seed: int, split: str, index: int) -> int:
+    """Stable seed in [0, 2**63) for scene `index` of `split` (sha256; Python's hash() is salted)."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    digest = hashlib.sha256(f"reachfcn/scene/{int(experiment_seed)}/{split}/{int(index)}".encode()).digest()
+    return int.from_bytes(digest[:8], "little") >> 1

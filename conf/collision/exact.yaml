@@ -1,0 +1,1 @@
+name: exact  # FCL on the meshes

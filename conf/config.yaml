@@ -1,0 +1,59 @@
+# reachfcn: one run = the DAG scene -> grasps -> ik -> prune -> plan_check -> render -> encode -> train -> evaluate.
+# Groups below pick one option per axis; `+experiment=<name>` adds an experiment's deltas on top.
+defaults:
+  - _self_
+  - corpus: mugs_bowls
+  - environment: tabletop
+  - robot: panda
+  - camera: default
+  - render: pybullet
+  - noise: none
+  - planner: snap
+  - collision: exact
+  - model: vgg16_fcn
+  - scale: cpu
+  - executor: threads
+
+name: default
+seed: 0
+device: cpu  # cpu | cuda: where IK and training run (never part of a key for the label stages)
+
+store:
+  root: ${hydra:runtime.cwd}/store
+
+scene:
+  n_objects: 3
+  # n_train / n_test come from the scale group
+
+grasps:
+  max_proposals: null  # cap per scene (a seeded subset), null = every proposal
+  opening: 0.08
+  n_theta: 8
+  friction_coefficient: 0.5
+
+ik:
+  max_iterations: 100
+  position_tolerance: 0.005
+  rotation_tolerance: 0.05
+  restarts: 4
+
+loss:
+  alpha: 0.25
+  gamma: 2.0
+  targeted: true  # false: focal loss over every pixel (the seed's ablation)
+
+train:
+  max_epochs: 10
+  batch_size: 5
+  lr: 0.01
+  momentum: 0.9
+  weight_decay: 0.0001
+
+evaluate:
+  threshold: 0.5
+
+progress: true
+
+hydra:
+  job:
+    chdir: false

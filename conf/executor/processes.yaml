@@ -1,0 +1,2 @@
+name: processes
+n_workers: 2

@@ -1,0 +1,2 @@
+name: sync
+n_workers: 1

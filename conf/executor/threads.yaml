@@ -1,0 +1,2 @@
+name: threads
+n_workers: 2

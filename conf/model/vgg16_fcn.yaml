@@ -1,0 +1,2 @@
+name: vgg16_fcn
+width: 0.25  # 1.0 = VGG16's 64..512 channels

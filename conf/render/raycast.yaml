@@ -1,0 +1,3 @@
+backend: raycast
+near: 0.05
+far: 4.0

@@ -1,0 +1,76 @@
+"""From a resolved config to the task list: one task per (per-scene stage, scene), plus the aggregates.
+
+Keys are computed here, before anything runs, from params and input keys alone."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pipeline.keys import content_key
+from pipeline.stage import STAGES, Stage, select
+
+SPLITS = ("train", "test")
+
+
+@dataclass(frozen=True)
+class Task:
+    stage: str
+    key: str
+    params: dict = field(hash=False, compare=False)
+    inputs: dict = field(hash=False, compare=False)  # input name -> (stage, key)
+    split: str | None = None
+    scene: int | None = None
+
+    @property
+    def id(self) -> str:
+        return f"{self.stage}-{self.key}"
+
+
+def stage_params(stage: Stage, config: dict) -> dict:
+    return {path: select(config, path) for path in stage.reads}
+
+
+def scene_counts(config: dict) -> dict[str, int]:
+    return {"train": int(select(config, "scene.n_train")), "test": int(select(config, "scene.n_test"))}
+
+
+def build_tasks(config: dict) -> list[Task]:
+    """Tasks in a topological order (inputs before the tasks that read them)."""
+    counts = scene_counts(config)
+    per_scene = [s for s in STAGES.values() if s.per_scene]
+    aggregates = [s for s in STAGES.values() if not s.per_scene]
+    tasks: list[Task] = []
+    by_scene: dict[tuple[str, str, int], Task] = {}
+    for split in SPLITS:
+        for index in range(counts[split]):
+            for stage in per_scene:  # registration order is a topological order
+                params = stage_params(stage, config)
+                if not stage.inputs:  # a root stage: the scene's identity is part of its params
+                    params = {**params, "split": split, "index": index}
+                inputs = {}
+                for name in stage.inputs:
+                    if (name, split, index) not in by_scene:
+                        raise ValueError(f"stage {stage.name!r} reads {name!r}, which is not registered before it")
+                    dep = by_scene[(name, split, index)]
+                    inputs[name] = (dep.stage, dep.key)
+                key = content_key(stage.name, stage.version, params, {n: k for n, (_, k) in inputs.items()})
+                task = Task(stage.name, key, params, inputs, split, index)
+                by_scene[(stage.name, split, index)] = task
+                tasks.append(task)
+    by_aggregate: dict[str, Task] = {}
+    for stage in aggregates:
+        params = stage_params(stage, config)
+        inputs = {}
+        for name in stage.inputs:
+            if "@" in name:
+                source, split = name.split("@")
+                for index in range(counts[split]):
+                    dep = by_scene[(source, split, index)]
+                    inputs[f"{source}@{split}/{index:05d}"] = (dep.stage, dep.key)
+            else:
+                dep = by_aggregate[name]
+                inputs[name] = (dep.stage, dep.key)
+        key = content_key(stage.name, stage.version, params, {n: k for n, (_, k) in inputs.items()})
+        task = Task(stage.name, key, params, inputs)
+        by_aggregate[stage.name] = task
+        tasks.append(task)
+    return tasks

@@ -1,0 +1,84 @@
+"""Stage declarations: a stage is a pure function (params, inputs) -> StageOutput, registered with its
+name, code version, the config paths it reads and the names of the artifacts it consumes."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+
+@dataclass
+class StageOutput:
+    """What a stage returns: arrays by path inside the artifact group (e.g. "meshes/0/vertices") and attrs."""
+
+    arrays: dict[str, np.ndarray]
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+
+class ArtifactView(Mapping):
+    """Read access to a finished artifact, the only way a stage sees its inputs."""
+
+    def __init__(self, stage: str, key: str, attrs: dict, loader: Callable[[str], np.ndarray], names: list[str]):
+        self.stage, self.key, self.attrs = stage, key, attrs
+        self._loader, self._names, self._cache = loader, names, {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._cache:
+            if name not in self._names:
+                raise KeyError(f"artifact {self.stage}/{self.key} has no array {name!r}")
+            self._cache[name] = self._loader(name)
+        return self._cache[name]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    version: str
+    reads: tuple[str, ...]  # dotted config paths whose resolved values form the stage's params
+    inputs: tuple[str, ...]  # names of the input artifacts (the graph binds them to keys)
+    fn: Callable[[dict, dict[str, ArtifactView], "RunContext"], StageOutput]
+    per_scene: bool = True
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """Run-time facts that never enter a key: where logs go, which device and how many threads."""
+
+    device: str = "cpu"
+    num_threads: int = 1
+    log_dir: str | None = None
+
+
+STAGES: dict[str, Stage] = {}
+
+
+def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True):
+    """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
+
+    Per-scene stages name other per-scene stages as inputs. Aggregate stages (per_scene=False) name
+    `"<stage>@<split>"` for every artifact of a per-scene stage in one split, or another aggregate stage."""
+
+    def wrap(fn):
+        if name in STAGES:
+            raise ValueError(f"stage {name!r} registered twice")
+        STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene)
+        return fn
+
+    return wrap
+
+
+def select(config: dict, path: str) -> Any:
+    """The value at a dotted path of a plain config; a missing path names itself."""
+    node: Any = config
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise KeyError(f"config key {path!r} is missing")
+        node = node[part]
+    return node

@@ -1,0 +1,206 @@
+"""Stage adapters: each reads its params and input artifacts, calls one component, returns arrays.
+
+The engine knows nothing of robots; the components know nothing of Dask or Zarr; this file is the seam."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pipeline.keys import derive_seed
+from pipeline.stage import ArtifactView, RunContext, StageOutput, register
+
+# ---------------------------------------------------------------- helpers shared by adapters
+
+
+def camera_from_config(cfg: dict):
+    from components.world.camera import Camera
+
+    camera = Camera.from_fov(cfg["width"], cfg["height"], cfg["fov_y_deg"], cfg["eye"], cfg["target"], cfg["up"])
+    overrides = {k: float(cfg[k]) for k in ("fx", "fy", "cx", "cy") if cfg.get(k) is not None}
+    if overrides:
+        import dataclasses
+
+        camera = dataclasses.replace(camera, **overrides)
+    return camera
+
+
+def scene_geometry(scene: ArtifactView):
+    """Rebuild the SceneGeometry a component needs from a `scene` artifact."""
+    from components.world.scene import SceneGeometry, SceneObject
+
+    poses = scene["object_poses"]
+    objects = [SceneObject(o["id"], o["class"], o["split"], scene[f"meshes/{i}/vertices"],
+                           scene[f"meshes/{i}/faces"], poses[i]) for i, o in enumerate(scene.attrs["objects"])]
+    return SceneGeometry(scene.attrs["environment"], objects, scene["obstacle/vertices"], scene["obstacle/faces"])
+
+
+def scene_camera(scene: ArtifactView):
+    from components.world.camera import Camera
+
+    return Camera.from_dict(scene.attrs["camera"])
+
+
+def robot_model(scene: ArtifactView, device: str = "cpu"):
+    from components.robot.model import RobotModel, RobotSpec
+
+    return RobotModel(RobotSpec.from_config(scene.attrs["robot"]), device=device)
+
+
+def collision_checker(scene: ArtifactView, device: str = "cpu"):
+    from components.collision import RobotCollisionChecker
+
+    geometry = scene_geometry(scene)
+    return RobotCollisionChecker(robot_model(scene, device), [geometry.obstacle_mesh()] + geometry.object_meshes_world())
+
+
+# ---------------------------------------------------------------- per-scene stages (registration order = DAG order)
+
+
+@register("scene", "1", reads=("environment", "corpus", "robot", "camera", "scene.n_objects", "seed"))
+def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.corpus import Corpus
+    from components.robot.model import RobotSpec
+    from components.world import sample_scene, scene_seed
+
+    corpus = Corpus.from_config(params["corpus"])
+    seed = scene_seed(params["seed"], params["split"], params["index"])
+    geometry = sample_scene(params["environment"], corpus, params["scene.n_objects"], params["split"], seed)
+    camera = camera_from_config(params["camera"])
+    arrays = {"object_poses": np.stack([o.world_from_object for o in geometry.objects]).astype(np.float64),
+              "obstacle/vertices": geometry.obstacle_vertices.astype(np.float32),
+              "obstacle/faces": geometry.obstacle_faces.astype(np.int32)}
+    for i, obj in enumerate(geometry.objects):
+        arrays[f"meshes/{i}/vertices"] = obj.vertices.astype(np.float32)
+        arrays[f"meshes/{i}/faces"] = obj.faces.astype(np.int32)
+    attrs = {"environment": geometry.environment, "camera": camera.to_dict(),
+             "robot": RobotSpec.from_config(params["robot"]).to_attrs(),
+             "objects": [{"id": o.id, "class": o.cls, "split": o.split} for o in geometry.objects],
+             "seed": seed}
+    return StageOutput(arrays, attrs)
+
+
+@register("grasps", "1", reads=("grasps",), inputs=("scene",))
+def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.grasps import GraspParams, propose_grasps
+
+    scene = inputs["scene"]
+    grasp_params = GraspParams.from_dict(params["grasps"])
+    proposals = propose_grasps(scene_geometry(scene), scene_camera(scene), grasp_params,
+                               seed=derive_seed("grasps", scene.key))
+    arrays = {"uv": proposals.uv.astype(np.int32), "theta": proposals.theta.astype(np.float32),
+              "sigma": proposals.sigma.astype(np.float32), "normal": proposals.normal.astype(np.float32),
+              "object_index": proposals.object_index.astype(np.int16), "pose": proposals.pose.astype(np.float64),
+              "point": proposals.point.astype(np.float64), "score": proposals.score.astype(np.float32)}
+    return StageOutput(arrays, {"n_proposals": int(proposals.uv.shape[0])})
+
+
+@register("ik", "1", reads=("ik",), inputs=("scene", "grasps"))
+def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.robot.ik import IKParams, solve_ik
+
+    ik_params = IKParams.from_dict({**params["ik"], "seed": derive_seed("ik", inputs["grasps"].key) % (2**31)})
+    start = time.perf_counter()
+    result = solve_ik(robot_model(inputs["scene"], ctx.device), inputs["grasps"]["pose"], ik_params)
+    return StageOutput({"q": result.q.astype(np.float32), "ok": result.ok.astype(bool),
+                        "position_error": result.position_error.astype(np.float32),
+                        "rotation_error": result.rotation_error.astype(np.float32)},
+                       {"n_ok": int(result.ok.sum()), "solve_seconds": time.perf_counter() - start,
+                        "position_tolerance": ik_params.position_tolerance,
+                        "rotation_tolerance": ik_params.rotation_tolerance})
+
+
+@register("prune", "1", reads=("collision",), inputs=("scene", "grasps"))
+def prune_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.planning import prune_gripper
+
+    checker = collision_checker(inputs["scene"])
+    in_collision = prune_gripper(checker, inputs["grasps"]["pose"])
+    return StageOutput({"gripper_in_collision": in_collision.astype(bool)},
+                       {"n_pruned": int(in_collision.sum()), "collision": params["collision"]["name"]})
+
+
+@register("plan_check", "1", reads=("planner", "collision"), inputs=("scene", "ik", "prune"))
+def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.planning import SnapParams, snap_plan_check
+
+    planner = params["planner"]
+    if planner["name"] != "snap":
+        raise ValueError(f"planner={planner['name']!r} is not available (snap is)")
+    checker = collision_checker(inputs["scene"])
+    snap = SnapParams.from_dict({k: v for k, v in planner.items() if k != "name"})
+    q_start = np.asarray(inputs["scene"].attrs["robot"]["q_start"], dtype=np.float32)
+    result = snap_plan_check(checker, q_start, inputs["ik"]["q"], inputs["ik"]["ok"],
+                             inputs["prune"]["gripper_in_collision"], snap)
+    return StageOutput({"reachable": result.reachable.astype(bool), "reason": result.reason.astype(np.uint8),
+                        "first_collision": result.first_collision.astype(np.int32),
+                        "n_waypoints": result.n_waypoints.astype(np.int32)},
+                       {"planner": planner["name"], "max_joint_step": float(snap.max_joint_step),
+                        "collision": params["collision"]["name"],
+                        "reason_counts": {str(r): int((result.reason == r).sum()) for r in range(4)}})
+
+
+@register("render", "1", reads=("render", "noise"), inputs=("scene",))
+def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.render.depth import render_depth
+
+    scene = inputs["scene"]
+    r = params["render"]
+    depth = render_depth(scene_geometry(scene), scene_camera(scene), r["backend"], r["near"], r["far"])
+    noise = params["noise"]
+    if noise["name"] != "none":
+        raise ValueError(f"noise={noise['name']!r} is not available yet (none is)")
+    return StageOutput({"depth": depth.astype(np.float32)}, {"noise": None, "backend": r["backend"]})
+
+
+@register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"))
+def encode_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.learn.encode import encode_scene
+
+    g = inputs["grasps"]
+    encoded = encode_scene(inputs["render"]["depth"], g["uv"], g["theta"], g["sigma"], g["normal"],
+                           inputs["plan_check"]["reachable"])
+    return StageOutput({"x": encoded.x, "y": encoded.y, "mask": encoded.mask},
+                       {"n_proposals": int(encoded.mask.sum()), "n_reachable": int(encoded.y.sum())})
+
+
+# ---------------------------------------------------------------- aggregate stages
+
+
+def _stack(inputs: dict, prefix: str):
+    views = [inputs[name] for name in sorted(inputs) if name.startswith(prefix)]
+    return (np.stack([v["x"] for v in views]), np.stack([v["y"] for v in views]),
+            np.stack([v["mask"] for v in views]))
+
+
+@register("train", "1", reads=("model", "train", "loss", "seed"), inputs=("encode@train",), per_scene=False)
+def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.learn.train import TrainParams, state_dict_to_bytes, train_fcn
+
+    x, y, mask = _stack(inputs, "encode@train/")
+    train_params = TrainParams.from_dict({
+        **params["train"], "width": params["model"]["width"],
+        "alpha": params["loss"]["alpha"], "gamma": params["loss"]["gamma"], "targeted": params["loss"]["targeted"],
+        # The seed follows the training set's keys and the experiment seed, nothing global.
+        "seed": derive_seed("train", params["seed"], sorted(v.key for v in inputs.values())) % (2**31),
+        "num_threads": ctx.num_threads})
+    result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device)
+    blob = np.frombuffer(state_dict_to_bytes(result.state_dict), dtype=np.uint8)
+    history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)
+               for k in result.history[0] if k != "epoch"} if result.history else {}
+    arrays = {"checkpoint": blob, **{f"history/{k}": v for k, v in history.items()}}
+    return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
+                                "n_proposals": int(mask.sum())})
+
+
+@register("evaluate", "1", reads=("evaluate",), inputs=("train", "encode@test"), per_scene=False)
+def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.evaluate.metrics import binary_metrics
+    from components.learn.train import load_state_dict_bytes, predict_proba
+
+    x, y, mask = _stack(inputs, "encode@test/")
+    trained = inputs["train"]
+    state = load_state_dict_bytes(trained["checkpoint"].tobytes())
+    p = predict_proba(state, trained.attrs["model"], x, device=ctx.device)
+    metrics = binary_metrics(p, y, mask, threshold=params["evaluate"]["threshold"]).to_dict()
+    return StageOutput({"p": p.astype(np.float32)}, {"metrics": metrics, "n_scenes": int(x.shape[0])})

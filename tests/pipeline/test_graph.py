@@ -1,0 +1,69 @@
+"""Keys change with exactly the config that a stage reads (and with its inputs' keys)."""
+import pytest
+
+import pipeline.stages  # noqa: F401
+from pipeline.graph import build_tasks
+from tests.conftest import compose_config
+
+STAGES = ["scene", "grasps", "ik", "prune", "plan_check", "render", "encode", "train", "evaluate"]
+
+
+def _keys(overrides):
+    tasks = build_tasks(compose_config(["+experiment=smoke", *overrides]))
+    return {(t.stage, t.split, t.scene): t.key for t in tasks}
+
+
+def _changed(a, b):
+    return sorted({k[0] for k in a if a[k] != b[k]})
+
+
+@pytest.fixture(scope="module")
+def base():
+    return _keys([])
+
+
+def test_graph_has_every_stage_per_scene_plus_aggregates(base):
+    tasks = build_tasks(compose_config(["+experiment=smoke"]))
+    counts = {s: sum(1 for t in tasks if t.stage == s) for s in STAGES}
+    assert counts == {**{s: 9 for s in STAGES[:7]}, "train": 1, "evaluate": 1}
+    assert len({t.key for t in tasks}) == len(tasks)
+
+
+def test_same_config_same_keys(base):
+    assert _keys([]) == base
+
+
+def test_max_epochs_touches_train_and_evaluate_only(base):
+    assert _changed(base, _keys(["train.max_epochs=3"])) == ["evaluate", "train"]
+
+
+def test_max_proposals_spares_scene_and_render(base):
+    assert _changed(base, _keys(["grasps.max_proposals=50"])) == sorted(
+        ["grasps", "ik", "prune", "plan_check", "encode", "train", "evaluate"])
+
+
+def test_planner_step_touches_labels_and_after(base):
+    assert _changed(base, _keys(["planner.max_joint_step=0.1"])) == ["encode", "evaluate", "plan_check", "train"]
+
+
+def test_render_backend_touches_render_and_after(base):
+    assert _changed(base, _keys(["render=raycast"])) == ["encode", "evaluate", "render", "train"]
+
+
+def test_evaluate_threshold_touches_evaluate_only(base):
+    assert _changed(base, _keys(["evaluate.threshold=0.6"])) == ["evaluate"]
+
+
+def test_more_train_scenes_keeps_existing_scene_keys(base):
+    more = _keys(["scene.n_train=8"])
+    for k, v in base.items():
+        if k[0] not in ("train", "evaluate"):
+            assert more[k] == v
+
+
+def test_store_root_and_executor_never_enter_keys(base):
+    assert _keys(["executor=processes", "progress=false"]) == base
+
+
+def test_seed_changes_scenes(base):
+    assert "scene" in _changed(base, _keys(["seed=1"]))
