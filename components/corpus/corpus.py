@@ -9,6 +9,7 @@ Config (the Hydra `corpus` subtree):
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,7 +62,7 @@ class CorpusConfig:
         for entry in raw_classes:
             if isinstance(entry, str):
                 entries.append(ClassEntry(entry))
-            elif isinstance(entry, dict) and isinstance(entry.get("name"), str):
+            elif isinstance(entry, Mapping) and isinstance(entry.get("name"), str):
                 entries.append(ClassEntry(entry["name"], {k: v for k, v in entry.items() if k != "name"}))
             else:
                 raise ValueError(f"corpus.classes entries must be names or {{'name': ...}} dicts, got {entry!r}")
@@ -162,8 +163,10 @@ class Corpus:
 
     def mesh(self, instance: CorpusInstance | str) -> trimesh.Trimesh:
         """A fresh Trimesh (safe to mutate) of the cached arrays; vertices are float32 values."""
-        vertices, faces = self.mesh_arrays(instance)
-        return trimesh.Trimesh(vertices.astype(np.float64), faces.copy(), process=False)
+        inst = self._resolve(instance)
+        vertices, faces = self.mesh_arrays(inst)
+        return trimesh.Trimesh(vertices.astype(np.float64), faces.copy(), process=False,
+                               metadata={"name": inst.id, "class": inst.cls})
 
     def sample(self, split: str, n: int, rng: np.random.Generator) -> list[CorpusInstance]:
         """n instances with replacement: a uniform class, then a uniform instance of it in the split."""

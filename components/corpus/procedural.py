@@ -17,7 +17,6 @@ from dataclasses import asdict, dataclass
 
 import manifold3d
 import numpy as np
-import trimesh
 
 from components.corpus.registry import ObjectClass, register_object_class
 
@@ -66,7 +65,10 @@ def _canonical_arrays(solid: manifold3d.Manifold) -> tuple[np.ndarray, np.ndarra
     shift = np.argmin(faces, axis=1)
     faces = np.take_along_axis(faces, (shift[:, None] + np.arange(3)[None, :]) % 3, axis=1)
     faces = faces[np.lexsort((faces[:, 2], faces[:, 1], faces[:, 0]))]
-    return vertices, np.ascontiguousarray(faces.astype(np.int32))
+    faces = np.ascontiguousarray(faces.astype(np.int32))
+    vertices.flags.writeable = False  # the builders are lru_cached: shared arrays must not be mutated
+    faces.flags.writeable = False
+    return vertices, faces
 
 
 # --------------------------------------------------------------------------------------------------
@@ -114,11 +116,15 @@ class MugDimensions:
 
 
 def build_mug(dims: MugDimensions) -> manifold3d.Manifold:
-    r_top, r_bottom, h, w, b = dims.outer_radius, dims.bottom_outer_radius, dims.height, dims.wall, dims.bottom_thickness
+    r_top, r_bottom, h = dims.outer_radius, dims.bottom_outer_radius, dims.height
+    w, b = dims.wall, dims.bottom_thickness
     outer = _revolve_profile(np.array([[0.0, 0.0], [r_bottom, 0.0], [r_top, h], [0.0, h]]))
     # Cavity: the outer cone shrunk by the wall, from the bottom plate up past the rim (open top).
     slope = (r_top - r_bottom) / h
-    r_inner_at = lambda z: r_bottom + slope * z - w  # noqa: E731
+
+    def r_inner_at(z: float) -> float:
+        return r_bottom + slope * z - w
+
     cavity_top = h + 0.01
     cavity = _revolve_profile(np.array([[0.0, b], [r_inner_at(b), b], [r_inner_at(cavity_top), cavity_top],
                                         [0.0, cavity_top]]))
@@ -184,10 +190,6 @@ def build_bowl(dims: BowlDimensions) -> manifold3d.Manifold:
 
 # --------------------------------------------------------------------------------------------------
 # registered classes
-
-
-def _to_trimesh(vertices: np.ndarray, faces: np.ndarray) -> trimesh.Trimesh:
-    return trimesh.Trimesh(vertices.astype(np.float64), faces, process=False)
 
 
 @functools.lru_cache(maxsize=1024)

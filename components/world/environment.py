@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+from collections.abc import Mapping
 from typing import Callable, Protocol
 
 import numpy as np
@@ -38,7 +39,7 @@ def register_environment(name: str, from_dict: Callable[[dict], Environment]) ->
 
 
 def make_environment(environment_cfg: dict) -> Environment:
-    name = environment_cfg.get("name") if isinstance(environment_cfg, dict) else None
+    name = environment_cfg.get("name") if isinstance(environment_cfg, Mapping) else None
     if name in BUILTIN_ENVIRONMENT_MODULES:
         importlib.import_module(BUILTIN_ENVIRONMENT_MODULES[name])
     if name not in _FACTORIES:
