@@ -18,9 +18,10 @@ COLLIDE_WITH = ("object", "scene")
 
 
 def _default_sigmas() -> list[float]:
-    # 0 (TCP on the surface: closing line tangent to it, rarely valid) down to 4 cm behind the visible
-    # point: deeper would put the palm face (4.5 cm behind the TCP) into the surface along the normal.
-    return [0.0, -0.005, -0.01, -0.015, -0.02, -0.025, -0.03, -0.035, -0.04]
+    # From 5 mm behind the visible point down to 4 cm: deeper would put the palm face (4.5 cm behind the
+    # TCP) through the surface along the normal. 0 is left out: there the closing line is tangent to the
+    # surface at p, so the contacts come from grazing rays or sit on an edge with the pad half in the air.
+    return [-0.005, -0.01, -0.015, -0.02, -0.025, -0.03, -0.035, -0.04]
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,9 @@ class GraspParams:
     # against the grasped object only ("object") or every mesh of the scene, table included ("scene").
     collision_spacing: float = 0.02
     collide_with: str = "object"
-    # Score = 1 - (w_f * friction + w_c * centring + w_d * depth), each term in [0, 1].
+    # Score = 1 - weighted mean of three penalties in [0, 1]: friction (the larger contact angle over
+    # atan(mu)), centring (the contacts' midpoint's distance from the TCP over opening / 2) and depth (|sigma| over
+    # the largest |sigma|).
     friction_weight: float = 0.6
     centring_weight: float = 0.3
     depth_weight: float = 0.1
