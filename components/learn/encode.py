@@ -37,7 +37,8 @@ def _as_array(name: str, a, dtype, shape: tuple) -> np.ndarray:
     """Check a per-proposal array's shape (None = any size on that axis) and cast it."""
     arr = np.asarray(a)
     if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
-        want = "(" + ", ".join("m" if s is None else str(s) for s in shape) + ")"
+        dims = ["m" if s is None else str(s) for s in shape]
+        want = f"({dims[0]},)" if len(dims) == 1 else "(" + ", ".join(dims) + ")"
         raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
     return arr.astype(dtype, copy=False)
 

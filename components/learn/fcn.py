@@ -12,7 +12,8 @@ Every conv is followed by ReLU then BatchNorm2d (the project's choice: normalise
 
 Upsampling uses transposed convolutions initialised to bilinear interpolation (the 2x ones learnable, the
 final 8x one fixed) rather than F.interpolate, because bilinear interpolate has no deterministic CUDA
-backward and training runs with torch.use_deterministic_algorithms(True).
+backward and training runs with torch.use_deterministic_algorithms(True) (for the same reason edges are
+replicated by concatenation, not F.pad(mode="replicate")).
 """
 from __future__ import annotations
 
@@ -121,5 +122,8 @@ def upsample_edge_clamped(transposed_conv, score: Tensor, factor: int) -> Tensor
     interpolation (F.interpolate, align_corners=False) exactly when the kernel is bilinear.
     """
     h, w = score.shape[-2:]
-    up = transposed_conv(F.pad(score, (1, 1, 1, 1), mode="replicate"))  # [B, C', factor (h+2), factor (w+2)]
+    # Edge replication by concatenation: F.pad(mode="replicate") has no deterministic CUDA backward.
+    score = torch.cat([score[..., :1, :], score, score[..., -1:, :]], dim=-2)
+    score = torch.cat([score[..., :1], score, score[..., -1:]], dim=-1)  # [B, C, h+2, w+2]
+    up = transposed_conv(score)  # [B, C', factor (h+2), factor (w+2)]
     return up[..., factor:factor * (h + 1), factor:factor * (w + 1)]

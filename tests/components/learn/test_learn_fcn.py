@@ -1,0 +1,73 @@
+import pytest
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from components.learn.fcn import VGG16FCN, bilinear_kernel, scaled_channels, upsample_edge_clamped
+
+
+@pytest.mark.parametrize("h,w", [(64, 48), (61, 47), (32, 32), (5, 3), (97, 130)])
+def test_output_shape_any_size(h, w):
+    torch.manual_seed(0)
+    model = VGG16FCN(in_channels=8, width=0.125)
+    logits = model(torch.randn(2, 8, h, w))  # [B, 1, H, W]
+    assert logits.shape == (2, 1, h, w)
+    assert torch.all(torch.isfinite(logits))
+
+
+def test_vgg16_layout_and_batchnorm_after_every_relu():
+    model = VGG16FCN(width=0.125)
+    convs = [m for block in model.blocks for m in block if isinstance(m, nn.Conv2d)]
+    assert [c.kernel_size for c in convs] == [(3, 3)] * 13
+    assert [c.out_channels for c in convs] == [8, 8, 16, 16, 32, 32, 32, 64, 64, 64, 64, 64, 64]
+    for block, n_convs in zip(model.blocks, (2, 2, 3, 3, 3)):
+        layers = list(block)
+        assert [type(m) for m in layers] == [nn.Conv2d, nn.ReLU, nn.BatchNorm2d] * n_convs + [nn.MaxPool2d]
+    full = VGG16FCN(width=1.0)
+    assert [m.out_channels for b in full.blocks for m in b if isinstance(m, nn.Conv2d)][::3] == [64, 128, 256, 512, 512]
+
+
+def test_width_rounding_and_minimum():
+    assert scaled_channels(64, 0.0625) == 4 and scaled_channels(64, 0.01) == 4
+    assert scaled_channels(512, 0.25) == 128 and scaled_channels(64, 0.3) == 19
+    convs = [m for b in VGG16FCN(width=0.005).blocks for m in b if isinstance(m, nn.Conv2d)]
+    assert all(c.out_channels == 4 for c in convs)
+    with pytest.raises(ValueError):
+        VGG16FCN(width=0)
+
+
+def test_config_rebuilds_and_input_checked():
+    model = VGG16FCN(in_channels=8, width=0.25)
+    assert VGG16FCN(**model.config()).config() == {"in_channels": 8, "width": 0.25}
+    with pytest.raises(ValueError, match="expected input"):
+        model(torch.zeros(1, 7, 32, 32))
+
+
+def test_all_parameters_get_gradients_and_eval_is_batch_independent():
+    torch.manual_seed(0)
+    model = VGG16FCN(width=0.0625)
+    x = torch.randn(3, 8, 40, 33) * 2 + 1  # raw, uncentred input
+    model(x).mean().backward()
+    for name, p in model.named_parameters():
+        assert p.grad is not None and torch.any(p.grad != 0), name
+    model.eval()
+    with torch.no_grad():
+        together = model(x)
+        alone = torch.cat([model(x[i:i + 1]) for i in range(3)])
+    torch.testing.assert_close(together, alone, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("factor", [2, 8])
+def test_upsampling_is_edge_clamped_bilinear(factor):
+    score = torch.randn(2, 1, 5, 7)
+    kernel = bilinear_kernel(factor)[None, None]
+    up = upsample_edge_clamped(lambda s: F.conv_transpose2d(s, kernel, stride=factor, padding=factor // 2),
+                               score, factor)
+    ref = F.interpolate(score, scale_factor=factor, mode="bilinear", align_corners=False)
+    torch.testing.assert_close(up, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_fresh_model_upsamplers_start_bilinear():
+    model = VGG16FCN(width=0.0625)
+    for up in (model.up2_pool5, model.up2_pool4):
+        torch.testing.assert_close(up.weight[0, 0], bilinear_kernel(2))

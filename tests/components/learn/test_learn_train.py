@@ -1,0 +1,175 @@
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from components.learn.encode import encode_scene
+from components.learn.fcn import VGG16FCN
+from components.learn.train import (TrainParams, TrainResult, build_model, load_state_dict_bytes, predict_proba,
+                                    state_dict_to_bytes, train_fcn)
+
+H, W = 24, 32
+N_PROPOSALS = 60
+
+
+def make_scenes(n: int, seed: int):
+    """Learnable toy problem: a tilted-plane depth image, proposal reachable iff its depth < 1 m."""
+    rng = np.random.default_rng(seed)
+    uu, vv = np.meshgrid((np.arange(W) + 0.5) / W, (np.arange(H) + 0.5) / H)
+    xs, ys, masks = [], [], []
+    for _ in range(n):
+        tilt = rng.uniform(-0.5, 0.5, 2)
+        depth = (1.0 + tilt[0] * (uu - 0.5) + tilt[1] * (vv - 0.5)).astype(np.float32)
+        flat = rng.choice(H * W, N_PROPOSALS, replace=False)
+        uv = np.stack([flat % W, flat // W], axis=1).astype(np.int32)
+        normal = rng.normal(size=(N_PROPOSALS, 3))
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        reachable = depth[uv[:, 1], uv[:, 0]] < 1.0
+        e = encode_scene(depth, uv, rng.uniform(-np.pi, np.pi, N_PROPOSALS).astype(np.float32),
+                         rng.uniform(0.0, 0.1, N_PROPOSALS).astype(np.float32), normal.astype(np.float32), reachable)
+        xs.append(e.x), ys.append(e.y), masks.append(e.mask)
+    return np.stack(xs), np.stack(ys), np.stack(masks)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return make_scenes(10, seed=0)
+
+
+@pytest.fixture(scope="module")
+def val_scenes():
+    return make_scenes(3, seed=1)
+
+
+def small_params(**overrides) -> TrainParams:
+    base = dict(width=0.125, max_epochs=2, batch_size=5, seed=3, num_threads=1)
+    base.update(overrides)
+    return TrainParams(**base)
+
+
+@pytest.fixture(scope="module")
+def short_run(scenes, val_scenes, tmp_path_factory):
+    return train_fcn(*scenes, small_params(), tmp_path_factory.mktemp("short"), val=val_scenes)
+
+
+def test_loss_decreases_on_learnable_problem(scenes, tmp_path):
+    result = train_fcn(*scenes, small_params(max_epochs=20), tmp_path)
+    losses = [h["train_loss"] for h in result.history]
+    assert len(losses) == 20 and all(np.isfinite(losses))
+    assert np.mean(losses[-3:]) < 0.6 * losses[0], losses
+
+
+def test_result_contents_and_training_curves(short_run, val_scenes):
+    r = short_run
+    assert isinstance(r, TrainResult) and r.seconds > 0
+    assert r.model_config == {"in_channels": 8, "width": 0.125}
+    assert r.params == small_params().to_dict()
+    assert all(isinstance(v, np.ndarray) for v in r.state_dict.values())
+    assert set(r.state_dict) == set(VGG16FCN(width=0.125).state_dict())
+    assert [h["epoch"] for h in r.history] == [0, 1]
+    for h in r.history:
+        assert {"train_loss", "val_loss", "val_accuracy", "val_safety", "val_tp", "val_n_proposals"} <= set(h)
+        assert h["val_n_proposals"] == int(val_scenes[2].sum())
+    json.dumps(r.history, allow_nan=False)
+    with open(r.metrics_csv) as f:
+        rows = list(csv.DictReader(f))
+    epoch_losses = [float(row["train_loss_epoch"]) for row in rows if row.get("train_loss_epoch")]
+    assert len(epoch_losses) == 2
+    assert len([row for row in rows if row.get("train_loss_step")]) == 4  # 10 scenes / batch 5 x 2 epochs
+    assert len([row for row in rows if row.get("val_loss")]) == 2
+
+
+def test_same_seed_gives_identical_weights(scenes, short_run, val_scenes, tmp_path):
+    again = train_fcn(*scenes, small_params(), tmp_path / "again", val=val_scenes)
+    assert state_dict_to_bytes(again.state_dict) == state_dict_to_bytes(short_run.state_dict)
+    assert again.history == short_run.history
+    other_seed = train_fcn(*scenes, small_params(seed=4), tmp_path / "other")
+    assert any(not np.array_equal(other_seed.state_dict[k], short_run.state_dict[k]) for k in short_run.state_dict)
+
+
+def test_targeted_ablation_trains_on_all_pixels(scenes, short_run, tmp_path):
+    untargeted = train_fcn(*scenes, small_params(targeted=False), tmp_path)
+    assert untargeted.history[0]["train_loss"] != short_run.history[0]["train_loss"]
+    assert np.isfinite(untargeted.history[-1]["train_loss"])
+
+
+def test_weights_round_trip_through_bytes(short_run, val_scenes):
+    blob = state_dict_to_bytes(short_run.state_dict)
+    loaded = load_state_dict_bytes(blob)
+    assert loaded.keys() == short_run.state_dict.keys()
+    for k, v in short_run.state_dict.items():
+        assert loaded[k].dtype == v.dtype and np.array_equal(loaded[k], v)
+
+    x = val_scenes[0]
+    p_from_state = predict_proba(short_run.state_dict, short_run.model_config, x)
+    p_from_bytes = predict_proba(blob, short_run.model_config, x, batch_size=2)
+    model = build_model(short_run.model_config)
+    model.load_state_dict({k: torch.from_numpy(v) for k, v in loaded.items()})
+    model.train()
+    p_from_model = predict_proba(model, None, x, batch_size=1)
+    assert model.training  # predict_proba restores the mode it found
+    assert p_from_state.shape == (3, H, W) and p_from_state.dtype == np.float32
+    assert np.all((p_from_state >= 0) & (p_from_state <= 1))
+    np.testing.assert_allclose(p_from_bytes, p_from_state, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(p_from_model, p_from_state, rtol=1e-5, atol=1e-6)
+
+
+def test_bytes_refuse_pickled_objects():
+    import io
+    buffer = io.BytesIO()
+    torch.save({"w": torch.zeros(2), "evil": object()}, buffer)
+    with pytest.raises(Exception):
+        load_state_dict_bytes(buffer.getvalue())
+
+
+def test_global_torch_state_is_restored(short_run, scenes, tmp_path):
+    threads = torch.get_num_threads()
+    train_fcn(*scenes, small_params(max_epochs=1), tmp_path)
+    assert torch.get_num_threads() == threads
+    assert not torch.are_deterministic_algorithms_enabled()
+
+
+def test_train_params_from_dict():
+    p = TrainParams.from_dict({"width": 1, "max_epochs": 3.0, "lr": "0.5", "targeted": False, "num_threads": None})
+    assert p == TrainParams(width=1.0, max_epochs=3, lr=0.5, targeted=False)
+    assert isinstance(p.width, float) and isinstance(p.max_epochs, int)
+    assert TrainParams.from_dict(p.to_dict()) == p
+    with pytest.raises(ValueError, match="'learning_rate'"):
+        TrainParams.from_dict({"learning_rate": 0.1})
+    with pytest.raises(ValueError, match="max_epochs must be an integer"):
+        TrainParams.from_dict({"max_epochs": 2.5})
+    with pytest.raises(ValueError, match="targeted must be a bool"):
+        TrainParams.from_dict({"targeted": "yes"})
+    with pytest.raises(ValueError, match="batch_size"):
+        TrainParams(batch_size=0)
+    defaults = TrainParams()
+    assert (defaults.width, defaults.batch_size, defaults.lr, defaults.momentum, defaults.alpha, defaults.gamma,
+            defaults.targeted) == (1.0, 5, 0.01, 0.9, 0.25, 2.0, True)
+
+
+def test_bad_training_inputs_raise(scenes, tmp_path):
+    x, y, mask = scenes
+    with pytest.raises(ValueError, match="y must be a uint8"):
+        train_fcn(x, y.astype(np.int64), mask, small_params(), tmp_path)
+    with pytest.raises(ValueError, match="x must be a numpy array"):
+        train_fcn(x[:, :7], y, mask, small_params(), tmp_path)
+    with pytest.raises(ValueError, match="val mask"):
+        train_fcn(x, y, mask, small_params(), tmp_path, val=(x, y, mask.astype(np.uint8)))
+    with pytest.raises(ValueError, match="device"):
+        train_fcn(x, y, mask, small_params(), tmp_path, device="tpu")
+    with pytest.raises(ValueError, match="unknown model_config"):
+        build_model({"in_channels": 8, "depth": 3})
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_training_is_deterministic_and_matches_prediction(scenes, val_scenes, tmp_path):
+    # Exercises torch.use_deterministic_algorithms(True) on CUDA: every op in the net must have a
+    # deterministic CUDA backward (hence transposed-conv upsampling and concatenation edge padding).
+    a = train_fcn(*scenes, small_params(), tmp_path / "a", val=val_scenes, device="cuda")
+    b = train_fcn(*scenes, small_params(), tmp_path / "b", val=val_scenes, device="cuda")
+    assert state_dict_to_bytes(a.state_dict) == state_dict_to_bytes(b.state_dict)
+    p_gpu = predict_proba(a.state_dict, a.model_config, val_scenes[0], device="cuda")
+    p_cpu = predict_proba(a.state_dict, a.model_config, val_scenes[0], device="cpu")
+    np.testing.assert_allclose(p_gpu, p_cpu, rtol=1e-3, atol=1e-4)
