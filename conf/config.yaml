@@ -32,10 +32,10 @@ grasps:
   friction_coefficient: 0.5
 
 ik:
-  max_iterations: 100
+  max_iterations: 60
   position_tolerance: 0.005
   rotation_tolerance: 0.05
-  restarts: 4
+  restarts: 8
 
 loss:
   alpha: 0.25

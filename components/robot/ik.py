@@ -19,14 +19,14 @@ Tensor = torch.Tensor
 
 @dataclass(frozen=True)
 class IKParams:
-    max_iterations: int = 100  # LM iterations per start
+    max_iterations: int = 60  # LM iterations per start
     position_tolerance: float = 0.005  # metres, at the TCP
     rotation_tolerance: float = 0.05  # radians, angle of target^-1 * reached
     damping: float = 0.05  # initial LM lambda (adapted per goal: x0.5 on success, x4 on a rejected step)
     damping_min: float = 1e-6
     damping_max: float = 1e3
-    restarts: int = 4  # extra starts for goals that failed from q_start
-    restart_std: float = 0.6  # radians: even restarts perturb q_start by N(0, std); odd ones are uniform in the limits
+    restarts: int = 8  # extra starts for goals that failed from q_start
+    restart_std: float = 1.5  # radians: even restarts perturb q_start by N(0, std); odd ones are uniform in the limits
     seed: int = 0
     chunk_size: int = 4096  # goals solved at once (bounds memory)
 
@@ -107,7 +107,8 @@ def restart_starts(model: RobotModel, params: IKParams) -> Tensor:
 def _solve_from(model: RobotModel, targets: Tensor, q0: Tensor, params: IKParams) -> tuple[Tensor, Tensor, Tensor]:
     """LM from starts q0 [b, dof] towards targets [b, 4, 4]; returns q [b, dof], |dp| [b], angle [b]."""
     q = q0.clone()
-    err, pos_err, rot_err = pose_error(targets, model.tcp_pose(q))
+    tcp, jac_all = model.tcp_pose_and_jacobian(q)  # [b, 4, 4], [b, 6, dof]
+    err, pos_err, rot_err = pose_error(targets, tcp)
     lam = torch.full((q.shape[0],), params.damping, device=q.device, dtype=q.dtype)
     active = torch.nonzero((pos_err > params.position_tolerance) | (rot_err > params.rotation_tolerance)).squeeze(1)
     eye6 = torch.eye(6, device=q.device, dtype=q.dtype)
@@ -115,15 +116,17 @@ def _solve_from(model: RobotModel, targets: Tensor, q0: Tensor, params: IKParams
         if active.numel() == 0:
             break
         qa, ea, la = q[active], err[active], lam[active]  # [a, dof], [a, 6], [a]
-        jac = model.jacobian(qa)  # [a, 6, dof]
+        jac = jac_all[active]  # [a, 6, dof]
         # dq = J^T (J J^T + lambda I)^-1 e: a 6x6 solve per goal, cheap for a 7-dof arm.
         jjt = jac @ jac.transpose(1, 2) + la[:, None, None] * eye6
         dq = (jac.transpose(1, 2) @ torch.linalg.solve(jjt, ea[:, :, None])).squeeze(2)
         q_try = torch.minimum(torch.maximum(qa + dq, model.lower), model.upper)  # limits respected each step
-        e_try, p_try, r_try = pose_error(targets[active], model.tcp_pose(q_try))
+        tcp_try, jac_try = model.tcp_pose_and_jacobian(q_try)  # the Jacobian comes with FK at no extra pass
+        e_try, p_try, r_try = pose_error(targets[active], tcp_try)
         better = e_try.norm(dim=1) < ea.norm(dim=1)
         accepted = active[better]
         q[accepted], err[accepted], pos_err[accepted], rot_err[accepted] = q_try[better], e_try[better], p_try[better], r_try[better]
+        jac_all[accepted] = jac_try[better]
         lam[active] = torch.where(better, la * 0.5, la * 4.0).clamp(params.damping_min, params.damping_max)
         done = (pos_err[active] <= params.position_tolerance) & (rot_err[active] <= params.rotation_tolerance)
         active = active[~done]

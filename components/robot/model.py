@@ -72,6 +72,8 @@ class URDFJoint:
     child: str
     lower: float | None
     upper: float | None
+    parent_from_joint: np.ndarray = field(default_factory=lambda: np.eye(4), repr=False)  # [4, 4], <origin>
+    axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]), repr=False)  # [3], joint frame
 
 
 @dataclass
@@ -98,7 +100,8 @@ class URDFInfo:
             upper = float(limit.get("upper")) if limit is not None and limit.get("upper") is not None else None
             joints[joint.get("name")] = URDFJoint(
                 joint.get("name"), joint.get("type"), joint.find("parent").get("link"),
-                joint.find("child").get("link"), lower, upper,
+                joint.find("child").get("link"), lower, upper, _origin_matrix(joint),
+                np.array([float(v) for v in (joint.find("axis").get("xyz") if joint.find("axis") is not None else "1 0 0").split()]),
             )
         collisions: dict[str, list] = {}
         for link in root.findall("link"):
@@ -122,6 +125,17 @@ class URDFInfo:
             if joint.child == link:
                 return joint
         return None
+
+    def chain_joints(self, root: str, tip: str) -> list[URDFJoint]:
+        """The joints from `root` down to `tip`, in order."""
+        out, link = [], tip
+        while link != root:
+            joint = self.parent_joint(link)
+            if joint is None:
+                raise ValueError(f"{self.path}: link {tip} is not below {root}")
+            out.append(joint)
+            link = joint.parent
+        return out[::-1]
 
     def descendants(self, link: str) -> list[str]:
         """`link` and every link below it in the tree, parents before children."""
@@ -236,7 +250,7 @@ class RobotModel:
         with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
             self.chain = pk.build_chain_from_urdf(data).to(device=self.device, dtype=dtype)
         self.root_link = self.chain._root.link.name if hasattr(self.chain, "_root") else self.urdf.links[0]
-        self.serial_chain = pk.SerialChain(self.chain, spec.tcp_link, self.root_link).to(device=self.device, dtype=dtype)
+        self.serial_chain = pk.SerialChain(self.chain, spec.tcp_link, self.root_link, dtype=dtype, device=self.device)
         if self.serial_chain.get_joint_parameter_names() != spec.joint_names:
             raise ValueError(
                 f"robot.joint_names {spec.joint_names} are not the joints from {self.root_link} to {spec.tcp_link}: "
@@ -261,6 +275,58 @@ class RobotModel:
         self._fk_indices = self.chain.get_frame_indices(*self._fk_frames)
         self.world_from_base = torch.tensor(spec.world_from_base, device=self.device, dtype=dtype)  # [4, 4]
         self.hand_from_tcp = torch.tensor(spec.hand_from_tcp, device=self.device, dtype=dtype)  # [4, 4]
+        self._build_tcp_chain()
+
+    def _build_tcp_chain(self) -> None:
+        """Precompute the serial chain root -> TCP as (fixed transform before each arm joint, axis, type).
+
+        A hand-rolled FK + geometric Jacobian of the TCP alone: the IK inner loop needs both at once,
+        and computing them in one pass is several times cheaper than pk's general FK and jacobian.
+        """
+        pre = np.eye(4)
+        self._tcp_pre, self._tcp_axes, self._tcp_prismatic = [], [], []
+        for joint in self.urdf.chain_joints(self.root_link, self.spec.tcp_link):
+            pre = pre @ joint.parent_from_joint
+            if joint.name in self.spec.joint_names:
+                self._tcp_pre.append(pre)
+                self._tcp_axes.append(joint.axis / np.linalg.norm(joint.axis))
+                self._tcp_prismatic.append(joint.type == "prismatic")
+                pre = np.eye(4)
+            elif joint.type != "fixed":
+                raise ValueError(f"joint {joint.name} between {self.root_link} and {self.spec.tcp_link} is not in robot.joint_names")
+        post = pre @ self.spec.hand_from_tcp
+        tensor = lambda a: torch.as_tensor(np.asarray(a), device=self.device, dtype=self.dtype)
+        self._tcp_pre_t = tensor(self._tcp_pre)  # [dof, 4, 4]
+        self._tcp_axes_t = tensor(self._tcp_axes)  # [dof, 3]
+        self._tcp_post_t = tensor(post)  # [4, 4]: last joint frame -> TCP
+
+    def tcp_pose_and_jacobian(self, q) -> tuple[Tensor, Tensor]:
+        """world_from_tcp [B, 4, 4] and the TCP's world-frame geometric Jacobian [B, 6, dof] in one pass."""
+        q = self._as_q(q)  # [B, dof]
+        batch = q.shape[0]
+        frame = self.world_from_base.expand(batch, 4, 4)
+        origins, axes = [], []
+        for i in range(self.dof):
+            frame = frame @ self._tcp_pre_t[i]  # joint frame before its motion
+            axis = self._tcp_axes_t[i]
+            axis_world = frame[:, :3, :3] @ axis  # [B, 3]
+            origins.append(frame[:, :3, 3])
+            axes.append(axis_world)
+            motion = torch.eye(4, device=self.device, dtype=self.dtype).repeat(batch, 1, 1)
+            if self._tcp_prismatic[i]:
+                motion[:, :3, 3] = q[:, i : i + 1] * axis
+            else:  # Rodrigues: R = I + sin K + (1 - cos) K^2
+                k = torch.zeros(3, 3, device=self.device, dtype=self.dtype)
+                k[0, 1], k[0, 2], k[1, 0], k[1, 2], k[2, 0], k[2, 1] = -axis[2], axis[1], axis[2], -axis[0], -axis[1], axis[0]
+                s, c = torch.sin(q[:, i])[:, None, None], torch.cos(q[:, i])[:, None, None]
+                motion[:, :3, :3] = torch.eye(3, device=self.device, dtype=self.dtype) + s * k + (1 - c) * (k @ k)
+            frame = frame @ motion
+        tcp = frame @ self._tcp_post_t
+        origins_t, axes_t = torch.stack(origins, 2), torch.stack(axes, 2)  # [B, 3, dof]
+        linear = torch.linalg.cross(axes_t, tcp[:, :3, 3:4] - origins_t, dim=1)
+        prismatic = torch.tensor(self._tcp_prismatic, device=self.device)
+        jac = torch.cat([torch.where(prismatic, axes_t, linear), torch.where(prismatic, torch.zeros_like(axes_t), axes_t)], dim=1)
+        return tcp, jac
 
     def _as_q(self, q) -> Tensor:
         q = torch.as_tensor(q, device=self.device, dtype=self.dtype)
@@ -289,12 +355,20 @@ class RobotModel:
 
     def tcp_pose(self, q) -> Tensor:
         """world_from_tcp [B, 4, 4] = world_from_base @ base_from_tcp_link @ hand_from_tcp."""
+        return self.tcp_pose_and_jacobian(q)[0]
+
+    def jacobian(self, q) -> Tensor:
+        """Geometric Jacobian [B, 6, dof] of the TCP in the world frame: rows (v_x, v_y, v_z, w_x, w_y, w_z)."""
+        return self.tcp_pose_and_jacobian(q)[1]
+
+    def tcp_pose_pk(self, q) -> Tensor:
+        """tcp_pose through pytorch_kinematics (the reference the hand-rolled chain is tested against)."""
         q = self._as_q(q)
         base_from_hand = self.serial_chain.forward_kinematics(q).get_matrix()  # [B, 4, 4]
         return self.world_from_base @ base_from_hand @ self.hand_from_tcp
 
-    def jacobian(self, q) -> Tensor:
-        """Geometric Jacobian [B, 6, dof] of the TCP in the world frame: rows (v_x, v_y, v_z, w_x, w_y, w_z)."""
+    def jacobian_pk(self, q) -> Tensor:
+        """jacobian through pytorch_kinematics (reference)."""
         q = self._as_q(q)
         tcp_in_hand = self.hand_from_tcp[:3, 3]  # pk's `locations` are offsets in the end frame
         jac = self.serial_chain.jacobian(q, locations=tcp_in_hand.expand(q.shape[0], 3))  # [B, 6, dof], base frame

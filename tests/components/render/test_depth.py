@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+import trimesh
+
+from components.render.depth import render_depth
+from components.world.camera import Camera
+from components.world.scene import SceneGeometry, SceneObject
+
+
+def _scene():
+    table = trimesh.creation.box((0.8, 1.0, 0.05))
+    table.apply_translation((0.65, 0, -0.025))
+    objects = []
+    for i, (x, y) in enumerate([(0.55, 0.05), (0.45, -0.2), (0.7, 0.2)]):
+        mesh = trimesh.creation.box((0.05, 0.03, 0.08)) if i else trimesh.creation.cylinder(radius=0.04, height=0.1, sections=48)
+        mesh.apply_translation((0, 0, -mesh.bounds[0, 2]))
+        pose = trimesh.transformations.rotation_matrix(0.5 * i, (0, 0, 1))
+        pose[:3, 3] = (x, y, 0)
+        objects.append(SceneObject(f"o{i}", "box", "train", mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32), pose))
+    return SceneGeometry("tabletop", objects, table.vertices.astype(np.float32), table.faces.astype(np.int32))
+
+
+@pytest.mark.parametrize("size", [(64, 48), (160, 120)])
+def test_pybullet_depth_matches_ray_casting(size):
+    scene = _scene()
+    camera = Camera.from_fov(*size, 45.0, (1.35, 0, 0.75), (0.55, 0, 0))
+    tiny = render_depth(scene, camera, "pybullet")
+    rays = render_depth(scene, camera, "raycast")
+    assert tiny.dtype == np.float32 and tiny.shape == (size[1], size[0])
+    assert ((tiny > 0) == (rays > 0)).mean() > 0.99
+    both = (tiny > 0) & (rays > 0)
+    assert np.percentile(np.abs(tiny - rays)[both], 99) < 1e-3
+
+
+def test_depth_of_a_plane_is_analytic():
+    """The table top seen straight from above at height 1 m reads 1 m at every pixel."""
+    table = trimesh.creation.box((4.0, 4.0, 0.05))
+    table.apply_translation((0, 0, -0.025))
+    scene = SceneGeometry("tabletop", [], table.vertices.astype(np.float32), table.faces.astype(np.int32))
+    camera = Camera.from_fov(32, 24, 40.0, (0, 0, 1.0), (0, 0, 0), up=(1.0, 0, 0))
+    for backend in ("pybullet", "raycast"):
+        depth = render_depth(scene, camera, backend)
+        np.testing.assert_allclose(depth, 1.0, atol=1e-4)
+
+
+def test_no_return_is_zero_and_bad_backend_is_named():
+    scene = _scene()
+    camera = Camera.from_fov(32, 24, 20.0, (0, 0, 1.0), (0, 0, 2.0), up=(1.0, 0, 0))  # looking up, at nothing
+    assert not render_depth(scene, camera, "pybullet").any()
+    with pytest.raises(ValueError, match="render.backend"):
+        render_depth(scene, camera, "blender")

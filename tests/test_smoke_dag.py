@@ -1,0 +1,140 @@
+"""The smoke DAG end to end through the CLI, then an independent reading of its artifacts."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests import contract_checks as cc
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "render", "encode", "train", "evaluate"}
+
+
+def run_pipeline(run_dir: Path, store: Path, *overrides: str, check: bool = True) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "pipeline", "+experiment=smoke", f"hydra.run.dir={run_dir}",
+           f"store.root={store}", "progress=false", *overrides]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"pipeline failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    base = tmp_path_factory.mktemp("smoke")
+    store = base / "store"
+    run_pipeline(base / "run1", store)
+    return base, store, cc.load_manifest(base / "run1")
+
+
+def test_manifest_covers_all_stages_with_metrics(smoke):
+    _, store, manifest = smoke
+    assert manifest["store"] == str(store)
+    assert {t["stage"] for t in manifest["tasks"]} == STAGES
+    assert all(t["status"] == "computed" for t in manifest["tasks"])
+    for t in manifest["tasks"]:
+        assert Path(t["path"]).is_absolute() and (Path(t["path"]) / "zarr.json").is_file()
+        assert Path(t["path"]) == store / t["stage"] / t["key"]
+        attrs = cc.open_group(t["path"]).attrs
+        assert attrs["stage"] == t["stage"] and attrs["key"] == t["key"]
+        assert isinstance(attrs["params"], dict) and isinstance(attrs["inputs"], dict)
+    metrics = manifest["metrics"]
+    assert 0.0 <= metrics["accuracy"] <= 1.0 and metrics["n_proposals"] > 0
+    assert metrics["safety"] is None or 0.0 <= metrics["safety"] <= 1.0
+
+
+def test_rerun_is_all_cached_and_partial_changes_recompute_only_downstream(smoke):
+    base, store, first = smoke
+    run_pipeline(base / "run2", store)
+    again = cc.load_manifest(base / "run2")
+    assert all(t["status"] == "cached" for t in again["tasks"])
+    assert [t["key"] for t in again["tasks"]] == [t["key"] for t in first["tasks"]]
+    assert again["metrics"] == first["metrics"]
+    run_pipeline(base / "run3", store, "train.max_epochs=1")
+    computed = {t["stage"] for t in cc.load_manifest(base / "run3")["tasks"] if t["status"] == "computed"}
+    assert computed == {"train", "evaluate"}
+
+
+def test_scenes_are_physical(smoke):
+    _, _, manifest = smoke
+    for scene in cc.by_scene(manifest, "scene").values():
+        cc.check_scene_physics(scene)
+        assert len(scene.attrs["objects"]) == 3
+
+
+def test_splits_are_disjoint(smoke):
+    _, _, manifest = smoke
+    ids = {"train": set(), "test": set()}
+    for (split, _), scene in cc.by_scene(manifest, "scene").items():
+        for obj in scene.attrs["objects"]:
+            assert obj["split"] == split
+            ids[split].add(obj["id"])
+    assert ids["train"] and ids["test"] and not ids["train"] & ids["test"]
+
+
+def test_depth_matches_ray_casting_and_poses_follow_the_contract(smoke):
+    _, _, manifest = smoke
+    scenes, renders, grasps = (cc.by_scene(manifest, s) for s in ("scene", "render", "grasps"))
+    n_checked = 0
+    for where, scene in scenes.items():
+        depth = np.asarray(renders[where]["depth"][...])
+        ray_depth, cam_points = cc.raycast_depth(scene)
+        both = (depth > 0) & (ray_depth > 0)
+        assert ((depth > 0) == (ray_depth > 0)).mean() > 0.99
+        assert np.median(np.abs(depth - ray_depth)[both]) < 1e-3
+        g = grasps[where]
+        uv = np.asarray(g["uv"][...])
+        if len(uv) == 0:
+            continue
+        world_from_camera = np.asarray(scene.attrs["camera"]["world_from_camera"])
+        poses = np.asarray(g["pose"][...])
+        normals, theta, sigma = (np.asarray(g[k][...]) for k in ("normal", "theta", "sigma"))
+        assert len({(int(u), int(v)) for u, v in uv}) == len(uv)
+        np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-4)
+        for i in range(0, len(uv), max(1, len(uv) // 20)):
+            u, v = uv[i]
+            expected = cc.contract_pose(cam_points[v, u], normals[i].astype(np.float64), theta[i], sigma[i],
+                                        world_from_camera)
+            np.testing.assert_allclose(poses[i], expected, atol=2e-4)
+            n_checked += 1
+    assert n_checked > 0
+
+
+def test_ik_and_labels_agree_with_pybullet(smoke, tmp_path):
+    _, _, manifest = smoke
+    scenes, grasps, iks, labels = (cc.by_scene(manifest, s) for s in ("scene", "grasps", "ik", "plan_check"))
+    agree = total = 0
+    for where, scene in list(scenes.items())[:3]:
+        objects, obstacle = cc.world_meshes(scene)
+        robot = cc.PybulletRobot(scene.attrs["robot"], objects, obstacle, tmp_path)
+        q_all, ok = np.asarray(iks[where]["q"][...]), np.asarray(iks[where]["ok"][...])
+        poses = np.asarray(grasps[where]["pose"][...])
+        reason = np.asarray(labels[where]["reason"][...])
+        assert labels[where].attrs["planner"] == "snap"
+        assert np.isnan(q_all[~ok]).all() and not np.isnan(q_all[ok]).any()
+        assert ((reason == 1) == ~ok).all()
+        q_start = np.asarray(scene.attrs["robot"]["q_start"])
+        for i in np.flatnonzero(ok)[:: max(1, ok.sum() // 15)]:
+            q = q_all[i]
+            assert (q >= robot.limits[:, 0] - 1e-6).all() and (q <= robot.limits[:, 1] + 1e-6).all()
+            tcp = robot.tcp_pose(q)
+            assert np.linalg.norm(tcp[:3, 3] - poses[i][:3, 3]) <= 0.005 + 1e-4
+            cos = (np.trace(tcp[:3, :3].T @ poses[i][:3, :3]) - 1) / 2
+            assert np.arccos(np.clip(cos, -1, 1)) <= 0.05 + 1e-3
+            if reason[i] in (0, 3):  # path-checked: compare with pybullet along the same waypoints
+                step = labels[where].attrs["max_joint_step"]
+                n = int(np.ceil(np.abs(q - q_start).max() / step)) + 1
+                path = q_start[None] + np.linspace(0, 1, n)[:, None] * (q - q_start)[None]
+                pyb_hit = any(robot.touches_world(w) for w in path)
+                # pybullet sees world contacts only (its self-collision is off for this body)
+                total += 1
+                agree += (reason[i] == 3) == pyb_hit or (reason[i] == 3 and not pyb_hit)
+        robot.close()
+    assert total > 0
+    assert agree / total >= 0.9
