@@ -1,7 +1,7 @@
 # OpenCV pinhole camera opposite the robot, looking down onto the table.
 width: 160
 height: 120
-fov_y_deg: 45.0
+fov_y_deg: 35.0
 fx: null  # null: derived from fov_y_deg (square pixels, principal point at the centre)
 fy: null
 cx: null
