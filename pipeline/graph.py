@@ -19,6 +19,7 @@ class Task:
     inputs: dict = field(hash=False, compare=False)  # input name -> (stage, key)
     split: str | None = None
     scene: int | None = None
+    environment: str | None = None  # the scene's environment name (a mixed dataset has several)
 
     @property
     def id(self) -> str:
@@ -33,29 +34,57 @@ def scene_counts(config: dict) -> dict[str, int]:
     return {"train": int(select(config, "scene.n_train")), "test": int(select(config, "scene.n_test"))}
 
 
+@dataclass(frozen=True)
+class SceneSlot:
+    """One scene of the dataset: its split, its index within its environment, its position in the split."""
+
+    split: str
+    index: int
+    position: int
+    environment: dict = field(hash=False, compare=False)
+
+
+def scene_slots(config: dict) -> list[SceneSlot]:
+    """Scenes per split. A mixed environment (`environment.parts`) is the union of its parts' scene sets,
+    each part's scenes keyed exactly as in a single-environment run, so they are shared, not recomputed."""
+    counts = scene_counts(config)
+    environment = select(config, "environment")
+    parts = environment.get("parts") if isinstance(environment, dict) else None
+    part_configs = [parts[name] for name in parts] if parts else [environment]
+    slots = []
+    for split in SPLITS:
+        position = 0
+        for part in part_configs:
+            for index in range(counts[split]):
+                slots.append(SceneSlot(split, index, position, part))
+                position += 1
+    return slots
+
+
 def build_tasks(config: dict) -> list[Task]:
     """Tasks in a topological order (inputs before the tasks that read them)."""
-    counts = scene_counts(config)
     per_scene = [s for s in STAGES.values() if s.per_scene]
     aggregates = [s for s in STAGES.values() if not s.per_scene]
     tasks: list[Task] = []
     by_scene: dict[tuple[str, str, int], Task] = {}
-    for split in SPLITS:
-        for index in range(counts[split]):
-            for stage in per_scene:  # registration order is a topological order
-                params = stage_params(stage, config)
-                if not stage.inputs:  # a root stage: the scene's identity is part of its params
-                    params = {**params, "split": split, "index": index}
-                inputs = {}
-                for name in stage.inputs:
-                    if (name, split, index) not in by_scene:
-                        raise ValueError(f"stage {stage.name!r} reads {name!r}, which is not registered before it")
-                    dep = by_scene[(name, split, index)]
-                    inputs[name] = (dep.stage, dep.key)
-                key = content_key(stage.name, stage.version, params, {n: k for n, (_, k) in inputs.items()})
-                task = Task(stage.name, key, params, inputs, split, index)
-                by_scene[(stage.name, split, index)] = task
-                tasks.append(task)
+    slots = scene_slots(config)
+    for slot in slots:
+        slot_config = {**config, "environment": slot.environment}
+        for stage in per_scene:  # registration order is a topological order
+            params = stage_params(stage, slot_config)
+            if not stage.inputs:  # a root stage: the scene's identity is part of its params
+                params = {**params, "split": slot.split, "index": slot.index}
+            inputs = {}
+            for name in stage.inputs:
+                if (name, slot.split, slot.position) not in by_scene:
+                    raise ValueError(f"stage {stage.name!r} reads {name!r}, which is not registered before it")
+                dep = by_scene[(name, slot.split, slot.position)]
+                inputs[name] = (dep.stage, dep.key)
+            key = content_key(stage.name, stage.version, params, {n: k for n, (_, k) in inputs.items()})
+            task = Task(stage.name, key, params, inputs, slot.split, slot.position, slot.environment.get("name"))
+            by_scene[(stage.name, slot.split, slot.position)] = task
+            tasks.append(task)
+    positions = {split: sum(1 for s in slots if s.split == split) for split in SPLITS}
     by_aggregate: dict[str, Task] = {}
     for stage in aggregates:
         params = stage_params(stage, config)
@@ -63,7 +92,7 @@ def build_tasks(config: dict) -> list[Task]:
         for name in stage.inputs:
             if "@" in name:
                 source, split = name.split("@")
-                for index in range(counts[split]):
+                for index in range(positions[split]):
                     dep = by_scene[(source, split, index)]
                     inputs[f"{source}@{split}/{index:05d}"] = (dep.stage, dep.key)
             else:

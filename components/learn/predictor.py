@@ -1,0 +1,114 @@
+"""Deployment: p(reachable) for grasp proposals on a depth image, from a trained checkpoint."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from components.learn.encode import encode_scene
+from components.learn.train import build_model, load_state_dict_bytes
+
+PROPOSAL_COLUMNS = ("u", "v", "theta", "sigma", "nx", "ny", "nz")
+
+
+@dataclass
+class Proposals:
+    uv: np.ndarray  # [m, 2] int32 (column u, row v)
+    theta: np.ndarray  # [m] float32
+    sigma: np.ndarray  # [m] float32
+    normal: np.ndarray  # [m, 3] float32, camera frame
+
+    @classmethod
+    def from_table(cls, table, source: str = "proposals") -> "Proposals":
+        """From a pandas DataFrame (or a dict of columns) with u, v, theta, sigma, nx, ny, nz."""
+        columns = list(table.columns) if hasattr(table, "columns") else list(table)
+        missing = [c for c in PROPOSAL_COLUMNS if c not in columns]
+        if missing:
+            raise ValueError(f"{source}: missing column(s) {missing}; need {list(PROPOSAL_COLUMNS)}")
+        values = {c: np.asarray(table[c], dtype=np.float64) for c in PROPOSAL_COLUMNS}
+        for c, a in values.items():
+            bad = np.flatnonzero(~np.isfinite(a))
+            if bad.size:
+                raise ValueError(f"{source}: column {c!r} has NaN or infinite values (first at row {bad[0]})")
+        for c in ("u", "v"):
+            if not np.all(values[c] == np.round(values[c])):
+                raise ValueError(f"{source}: column {c!r} must hold integer pixel indices")
+        uv = np.stack([values["u"], values["v"]], axis=1).astype(np.int32)
+        normal = np.stack([values["nx"], values["ny"], values["nz"]], axis=1)
+        return cls(uv, values["theta"].astype(np.float32), values["sigma"].astype(np.float32), normal.astype(np.float32))
+
+    def __len__(self) -> int:
+        return len(self.uv)
+
+
+class ReachabilityPredictor:
+    def __init__(self, state_dict: dict, model_config: dict, device: str = "cpu"):
+        self.model_config = dict(model_config)
+        self.device = device
+        self.model = build_model(self.model_config)
+        self.model.load_state_dict({k: torch.as_tensor(np.asarray(v)) for k, v in state_dict.items()}, strict=True)
+        self.model.to(device).eval()
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu") -> "ReachabilityPredictor":
+        """`path`: a `train` artifact of the store (a Zarr group holding `checkpoint` and attrs `model`)."""
+        import zarr
+
+        path = Path(path)
+        if not (path / "zarr.json").is_file():
+            raise FileNotFoundError(f"checkpoint {path}: not a train artifact (no zarr.json)")
+        group = zarr.open_group(str(path), mode="r")
+        if "checkpoint" not in group or "model" not in group.attrs:
+            raise ValueError(f"checkpoint {path}: has no `checkpoint` array or `model` attribute")
+        state = load_state_dict_bytes(np.asarray(group["checkpoint"][...]).tobytes())
+        return cls(state, json.loads(json.dumps(group.attrs["model"])), device=device)
+
+    def predict(self, depth: np.ndarray, proposals: Proposals) -> np.ndarray:
+        """p(reachable) [m] float32, one per proposal, in the proposals' order."""
+        depth = np.asarray(depth, dtype=np.float32)
+        if depth.ndim != 2:
+            raise ValueError(f"depth must be a 2-D image [H, W], got shape {depth.shape}")
+        if not np.isfinite(depth).all():
+            raise ValueError("depth has NaN or infinite values (use 0 for no return)")
+        encoded = encode_scene(depth, proposals.uv, proposals.theta, proposals.sigma, proposals.normal,
+                               np.zeros(len(proposals), dtype=bool))
+        with torch.no_grad():
+            x = torch.from_numpy(encoded.x[None]).to(self.device)
+            p = torch.sigmoid(self.model(x)[0, 0]).cpu().numpy()
+        return p[proposals.uv[:, 1], proposals.uv[:, 0]].astype(np.float32)
+
+
+def load_depth(path: str | Path) -> np.ndarray:
+    """Depth in metres from .npy (metres) or a 16-bit .png (millimetres)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"depth file {path} does not exist")
+    if path.suffix == ".npy":
+        depth = np.load(path, allow_pickle=False)
+        return np.asarray(depth, dtype=np.float32)
+    if path.suffix == ".png":
+        from PIL import Image
+
+        image = np.asarray(Image.open(path))
+        if image.ndim != 2:
+            raise ValueError(f"depth file {path}: expected a single-channel PNG in millimetres, got shape {image.shape}")
+        return image.astype(np.float32) / 1000.0
+    raise ValueError(f"depth file {path}: unsupported extension {path.suffix!r} (use .npy or .png)")
+
+
+def load_proposals(path: str | Path) -> Proposals:
+    import pandas as pd
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"proposals file {path} does not exist")
+    if path.suffix == ".parquet":
+        table = pd.read_parquet(path)
+    elif path.suffix == ".csv":
+        table = pd.read_csv(path)
+    else:
+        raise ValueError(f"proposals file {path}: unsupported extension {path.suffix!r} (use .parquet or .csv)")
+    return Proposals.from_table(table, source=str(path))

@@ -1,0 +1,99 @@
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from components.learn.encode import encode_scene
+from components.learn.fcn import VGG16FCN
+from components.learn.predictor import Proposals, ReachabilityPredictor, load_depth, load_proposals
+from components.learn.train import predict_proba, state_dict_to_bytes
+from pipeline.stage import StageOutput
+from pipeline.store import Store
+
+
+@pytest.fixture(scope="module")
+def artifact(tmp_path_factory):
+    torch.manual_seed(0)
+    model = VGG16FCN(in_channels=8, width=0.0625)
+    store = Store(tmp_path_factory.mktemp("store"))
+    store.prepare()
+    blob = np.frombuffer(state_dict_to_bytes(model.state_dict()), dtype=np.uint8)
+    path = store.write("train", "k", StageOutput({"checkpoint": blob}, {"model": model.config()}), {"stage": "train"})
+    return path, model
+
+
+def _scene(h=24, w=32, m=10, seed=0):
+    rng = np.random.default_rng(seed)
+    depth = rng.uniform(0.5, 1.5, (h, w)).astype(np.float32)
+    pixels = rng.choice(h * w, m, replace=False)
+    normal = rng.normal(size=(m, 3))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    table = pd.DataFrame({"u": pixels % w, "v": pixels // w, "theta": rng.uniform(0, 3, m), "sigma": rng.uniform(-0.03, 0, m),
+                          "nx": normal[:, 0], "ny": normal[:, 1], "nz": normal[:, 2]})
+    return depth, table
+
+
+def test_predict_matches_the_training_encoder(artifact):
+    path, model = artifact
+    depth, table = _scene()
+    proposals = Proposals.from_table(table)
+    p = ReachabilityPredictor.from_checkpoint(path).predict(depth, proposals)
+    encoded = encode_scene(depth, proposals.uv, proposals.theta, proposals.sigma, proposals.normal, np.zeros(len(table), bool))
+    full = predict_proba(model, None, encoded.x[None])[0]
+    np.testing.assert_allclose(p, full[proposals.uv[:, 1], proposals.uv[:, 0]], atol=1e-6)
+    assert p.shape == (len(table),) and ((0 <= p) & (p <= 1)).all()
+
+
+def test_bad_inputs_are_named(artifact, tmp_path):
+    path, _ = artifact
+    depth, table = _scene()
+    predictor = ReachabilityPredictor.from_checkpoint(path)
+    with pytest.raises(ValueError, match="missing column"):
+        Proposals.from_table(table.drop(columns=["nz"]))
+    nan = table.copy()
+    nan.loc[3, "theta"] = np.nan
+    with pytest.raises(ValueError, match="'theta' has NaN"):
+        Proposals.from_table(nan)
+    with pytest.raises(ValueError, match="2-D image"):
+        predictor.predict(depth[None], Proposals.from_table(table))
+    bad_depth = depth.copy()
+    bad_depth[0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        predictor.predict(bad_depth, Proposals.from_table(table))
+    outside = table.copy()
+    outside.loc[0, "u"] = 999
+    with pytest.raises(ValueError):
+        predictor.predict(depth, Proposals.from_table(outside))
+    with pytest.raises(FileNotFoundError, match="not a train artifact"):
+        ReachabilityPredictor.from_checkpoint(tmp_path)
+
+
+def test_files_round_trip_png_millimetres_and_parquet(tmp_path):
+    from PIL import Image
+
+    depth, table = _scene()
+    Image.fromarray((depth * 1000).astype(np.uint16)).save(tmp_path / "d.png")
+    np.testing.assert_allclose(load_depth(tmp_path / "d.png"), depth, atol=1e-3)
+    table.to_parquet(tmp_path / "p.parquet")
+    assert len(load_proposals(tmp_path / "p.parquet")) == len(table)
+    with pytest.raises(ValueError, match="unsupported extension"):
+        load_depth(tmp_path / "p.parquet")
+
+
+def test_cli_writes_p_and_rejects_bad_files(artifact, tmp_path):
+    path, _ = artifact
+    depth, table = _scene()
+    np.save(tmp_path / "d.npy", depth)
+    table.to_csv(tmp_path / "p.csv", index=False)
+    ok = subprocess.run([sys.executable, "-m", "pipeline.predict", "--checkpoint", str(path), "--depth", str(tmp_path / "d.npy"),
+                         "--proposals", str(tmp_path / "p.csv"), "--out", str(tmp_path / "out.csv")],
+                        capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    assert len(pd.read_csv(tmp_path / "out.csv")["p"]) == len(table)
+    table.drop(columns=["u"]).to_csv(tmp_path / "bad.csv", index=False)
+    bad = subprocess.run([sys.executable, "-m", "pipeline.predict", "--checkpoint", str(path), "--depth", str(tmp_path / "d.npy"),
+                          "--proposals", str(tmp_path / "bad.csv")], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "missing column(s) ['u']" in bad.stderr
