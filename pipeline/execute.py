@@ -45,7 +45,7 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     store = Store(runtime.store_root)
     start = time.perf_counter()
     record = {"stage": task.stage, "key": task.key, "path": str(store.path(task.stage, task.key)),
-              "split": task.split, "scene": task.scene}
+              "split": task.split, "scene": task.scene, "environment": task.environment}
     if store.exists(task.stage, task.key):
         return {**record, "status": "cached", "seconds": time.perf_counter() - start}
     stage = STAGES[task.stage]
