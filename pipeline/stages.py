@@ -76,7 +76,9 @@ def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     attrs = {"environment": geometry.environment, "camera": camera.to_dict(),
              "robot": RobotSpec.from_config(params["robot"]).to_attrs(),
              "objects": [{"id": o.id, "class": o.cls, "split": o.split} for o in geometry.objects],
-             "seed": seed}
+             "seed": seed,
+             # real-mesh corpora with corpus.skip_bad=true: the files skipped (path, reason)
+             "corpus_skipped": [{"path": path, "reason": reason} for path, reason in corpus.skipped]}
     return StageOutput(arrays, attrs)
 
 
@@ -140,17 +142,21 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
                         "reason_counts": {str(r): int((result.reason == r).sum()) for r in range(4)}})
 
 
-@register("render", "1", reads=("render", "noise"), inputs=("scene",))
+@register("render", "2", reads=("render", "noise"), inputs=("scene",))
 def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.render.depth import render_depth
+    from components.render.noise import apply_noise, resolve_noise
 
     scene = inputs["scene"]
     r = params["render"]
+    noise = resolve_noise(params["noise"])  # before rendering: a bad noise key fails at once
     depth = render_depth(scene_geometry(scene), scene_camera(scene), r["backend"], r["near"], r["far"])
-    noise = params["noise"]
-    if noise["name"] != "none":
-        raise ValueError(f"noise={noise['name']!r} is not available yet (none is)")
-    return StageOutput({"depth": depth.astype(np.float32)}, {"noise": None, "backend": r["backend"]})
+    arrays = {"depth": depth.astype(np.float32)}
+    if noise is not None:
+        # The noise depends on the scene only (not on its own parameters), so models compare on equal draws.
+        arrays = {"depth": apply_noise(depth, noise, derive_seed("noise", scene.key)),
+                  "depth_clean": depth.astype(np.float32)}
+    return StageOutput(arrays, {"noise": noise, "backend": r["backend"]})
 
 
 @register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"))

@@ -161,3 +161,52 @@ class PybulletRobot:
 
     def close(self):
         self.p.disconnect(self.client)
+
+
+def check_box_scene(scene, clearance: float = 0.0) -> None:
+    """A `box` scene: every object inside the box's interior, on its floor, free of its walls and of each other.
+
+    The box's geometry comes from the artifact's own `params` (the environment config it was built from);
+    the walls are rebuilt here as trimesh boxes, distances measured with fcl, the floor found by a ray cast
+    into the stored obstacle mesh."""
+    import fcl
+
+    assert scene.attrs["environment"] == "box"
+    env = scene.attrs["params"]["environment"]
+    b, z0 = env["box"], env["table"]["top_z"]
+    (x0, x1), (y0, y1), t = b["x_range"], b["y_range"], b["wall_thickness"]
+    floor_top = z0 + b["floor_thickness"]
+
+    def slab(lo, hi):
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        return trimesh.creation.box(extents=hi - lo, transform=trimesh.transformations.translation_matrix((lo + hi) / 2))
+
+    def fcl_object(mesh):
+        bvh = fcl.BVHModel()
+        bvh.beginModel(len(mesh.vertices), len(mesh.faces))
+        bvh.addSubModel(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64))
+        bvh.endModel()
+        return fcl.CollisionObject(bvh, fcl.Transform())
+
+    walls = [slab((x0, y0, z0), (x1, y0 + t, z0 + b["wall_height"])),
+             slab((x0, y1 - t, z0), (x1, y1, z0 + b["wall_height"])),
+             slab((x1 - t, y0, z0), (x1, y1, z0 + b["back_wall_height"]))]
+    objects, obstacle = world_meshes(scene)
+    # the stored obstacle holds the walls and the floor
+    assert obstacle.contains(np.array([w.centroid for w in walls] + [[(x0 + x1) / 2, 0.0, (z0 + floor_top) / 2]])).all()
+    wall_handles = [fcl_object(w) for w in walls]
+    handles = [fcl_object(m) for m in objects]
+    for i, (mesh, handle) in enumerate(zip(objects, handles)):
+        v = np.asarray(mesh.vertices)
+        assert v[:, 0].min() >= x0 - 1e-5 and v[:, 0].max() <= x1 - t + 1e-5, f"object {i} sticks out in x"
+        assert v[:, 1].min() >= y0 + t - 1e-5 and v[:, 1].max() <= y1 - t + 1e-5, f"object {i} sticks out in y"
+        assert abs(v[:, 2].min() - floor_top) < 1e-4, f"object {i} floats or sinks"
+        low = v[np.argmin(v[:, 2])]
+        hit, _, _ = obstacle.ray.intersects_location([low + [0, 0, 0.05]], [[0, 0, -1.0]], multiple_hits=False)
+        assert len(hit) == 1 and abs(hit[0, 2] - floor_top) < 1e-4, f"object {i} is not on the floor"
+        for w in wall_handles:
+            assert fcl.collide(handle, w, fcl.CollisionRequest(), fcl.CollisionResult()) == 0, f"object {i} hits a wall"
+            assert fcl.distance(handle, w, fcl.DistanceRequest(), fcl.DistanceResult()) >= clearance - 1e-6
+        for j in range(i):
+            assert fcl.collide(handle, handles[j], fcl.CollisionRequest(), fcl.CollisionResult()) == 0, \
+                f"objects {j},{i} touch"

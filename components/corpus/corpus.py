@@ -5,6 +5,16 @@ Config (the Hydra `corpus` subtree):
      "test_fraction": 0.2, "seed": 0}
 `classes` entries are class names or {"name": ..., **options} for classes that take options
 (real-mesh loaders); when `classes` is omitted the preset for `name` is used.
+
+Real-mesh corpora (components/corpus/loaders.py): `name` "shapenet" or "3dnet" (or any name with
+`loader: shapenet|3dnet`) reads meshes from `root`:
+    {"name": "3dnet", "root": "/data/3dnet", "classes": null, "instances_per_class": null,
+     "test_fraction": 0.2, "seed": 0, "skip_bad": false, "target_size": [0.05, 0.075],
+     "scale_mode": "min_width", "non_watertight": "hull"}
+`classes` null: every class folder under root; `instances_per_class` null: every usable file of each
+class. The loader keys (root, skip_bad, target_size, scale_mode, up_axis, non_watertight) are defaults
+for every class; a class entry may override them. `Corpus.skipped` lists the (path, reason) of the
+files skipped with skip_bad=true.
 """
 from __future__ import annotations
 
@@ -19,7 +29,8 @@ from components.corpus.registry import ObjectClass, make_object_class
 
 SPLITS = ("train", "test")
 # Named corpora and their default classes.
-CORPUS_PRESETS: dict[str, tuple[str, ...]] = {"mugs_bowls": ("mug", "bowl")}
+CORPUS_PRESETS: dict[str, tuple[str, ...]] = {"mugs_bowls": ("mug", "bowl"),
+                                               "mugs_bowls_bottles": ("mug", "bowl", "bottle")}
 
 
 @dataclass(frozen=True)
@@ -40,9 +51,11 @@ class ClassEntry:
 class CorpusConfig:
     name: str
     classes: tuple[ClassEntry, ...]
-    instances_per_class: int
+    instances_per_class: int | None  # None: every instance a (file-backed) class has
     test_fraction: float
     seed: int
+    loader: str | None = None  # "shapenet" | "3dnet" for real-mesh corpora
+    loader_options: dict = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, cfg: dict) -> "CorpusConfig":
@@ -50,7 +63,20 @@ class CorpusConfig:
         name = cfg.get("name")
         if not isinstance(name, str) or not name:
             raise ValueError(f"corpus.name must be a non-empty string, got {name!r}")
+        from components.corpus import loaders
+
+        loader = cfg.get("loader", name if name in loaders.LOADERS else None)
+        if loader is not None and loader not in loaders.LOADERS:
+            raise ValueError(f"corpus.loader must be one of {loaders.LOADERS}, got {loader!r}")
+        loader_options = {k: cfg[k] for k in loaders.LOADER_OPTIONS if k in cfg} if loader else {}
         raw_classes = cfg.get("classes")
+        if raw_classes is None and loader is not None:
+            root = loaders.LoaderOptions.from_dict(loader, loader_options).root
+            raw_classes = loaders.default_classes(loader, root)
+        if name == "clutter33" and raw_classes is None:
+            from components.corpus.shapes import CLUTTER33
+
+            raw_classes = list(CLUTTER33)
         if raw_classes is None:
             if name not in CORPUS_PRESETS:
                 raise ValueError(f"corpus.name {name!r} has no preset classes (known: {sorted(CORPUS_PRESETS)}); "
@@ -69,8 +95,10 @@ class CorpusConfig:
         names = [e.name for e in entries]
         if len(set(names)) != len(names):
             raise ValueError(f"corpus.classes has duplicate names: {names}")
-        n = cfg.get("instances_per_class", 50)
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        n = cfg.get("instances_per_class", None if loader else 50)
+        if n is None and loader is None:
+            raise ValueError("corpus.instances_per_class may be null only for a real-mesh corpus (corpus.root)")
+        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2):
             # Two at least: every class needs an instance in each split.
             raise ValueError(f"corpus.instances_per_class must be an integer >= 2, got {n!r}")
         test_fraction = cfg.get("test_fraction", 0.2)
@@ -80,7 +108,8 @@ class CorpusConfig:
         seed = cfg.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise ValueError(f"corpus.seed must be an integer, got {seed!r}")
-        return cls(name, tuple(entries), int(n), float(test_fraction), int(seed))
+        return cls(name, tuple(entries), None if n is None else int(n), float(test_fraction), int(seed), loader,
+                   loader_options)
 
 
 def _stable_unit(*parts) -> float:
@@ -92,20 +121,35 @@ def _stable_unit(*parts) -> float:
 class Corpus:
     def __init__(self, config: CorpusConfig):
         self.config = config
-        self.classes: dict[str, ObjectClass] = {e.name: make_object_class(e.name, e.options) for e in config.classes}
-        n = config.instances_per_class
+        self.skipped: list[tuple[str, str]] = []  # (path, reason) of files skipped with skip_bad=true
+        if config.loader is not None:
+            from components.corpus.loaders import make_file_class
+
+            self.classes: dict[str, ObjectClass] = {}
+            for e in config.classes:
+                self.classes[e.name], scanned = make_file_class(
+                    config.loader, e.name, {**config.loader_options, **e.options}, config.instances_per_class,
+                    config.seed)
+                self.skipped.extend(scanned.skipped)
+        else:
+            self.classes = {e.name: make_object_class(e.name, e.options) for e in config.classes}
         for object_class in self.classes.values():
-            if object_class.max_instances is not None and n > object_class.max_instances:
+            n = config.instances_per_class
+            if object_class.max_instances is not None and n is not None and n > object_class.max_instances:
                 raise ValueError(f"corpus.instances_per_class={n} exceeds the {object_class.max_instances} "
                                  f"instances of class {object_class.name!r}")
-        width = max(3, len(str(n - 1)))
-        # Exactly round(test_fraction * n) test instances per class (at least 1, at most n - 1), chosen
-        # by ranking a hash of (seed, class, index): deterministic and independent of other classes.
-        n_test = min(max(int(round(config.test_fraction * n)), 1), n - 1)
+            if n is None and object_class.max_instances is None:
+                raise ValueError(f"corpus.instances_per_class is null but class {object_class.name!r} is procedural")
         self._by_split: dict[str, dict[str, list[CorpusInstance]]] = {s: {} for s in SPLITS}
         self._by_id: dict[str, CorpusInstance] = {}
-        for name in self.classes:
-            keys = np.array([_stable_unit("reachfcn/corpus/split", config.seed, name, i) for i in range(n)])
+        for name, object_class in self.classes.items():
+            n = config.instances_per_class if config.instances_per_class is not None else object_class.max_instances
+            width = max(3, len(str(n - 1)))
+            # Exactly round(test_fraction * n) test instances per class (at least 1, at most n - 1), chosen
+            # by ranking a hash of (seed, class, index or file key): deterministic, independent of other classes.
+            n_test = min(max(int(round(config.test_fraction * n)), 1), n - 1)
+            split_keys = object_class.instance_keys[:n] if object_class.instance_keys is not None else range(n)
+            keys = np.array([_stable_unit("reachfcn/corpus/split", config.seed, name, k) for k in split_keys])
             is_test = np.zeros(n, dtype=bool)
             is_test[np.argsort(keys, kind="stable")[:n_test]] = True
             for split in SPLITS:

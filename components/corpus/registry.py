@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 # Modules whose import registers the built-in classes (imported on first lookup, avoiding import cycles).
-BUILTIN_CLASS_MODULES = ("components.corpus.procedural",)
+BUILTIN_CLASS_MODULES = ("components.corpus.procedural", "components.corpus.shapes")
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,9 @@ class ObjectClass:
     dimensions: Callable[[str], dict] | None = None
     # how many distinct instances exist (files in a folder); None for procedural (unbounded)
     max_instances: int | None = None
+    # stable per-instance keys (file paths relative to the corpus root) hashed for the split instead of
+    # the index; None for procedural classes (the index is the key)
+    instance_keys: tuple[str, ...] | None = None
 
 
 ObjectClassFactory = Callable[[dict], ObjectClass]

@@ -16,7 +16,7 @@ import numpy as np
 from components.corpus import SPLITS, Corpus
 from components.world.scene import SceneGeometry
 
-BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop"}
+BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop", "box": "components.world.box"}
 
 
 class Environment(Protocol):

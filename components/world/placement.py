@@ -108,14 +108,32 @@ def too_close(a: fcl.CollisionObject, b: fcl.CollisionObject, clearance: float) 
 
 def place_upright(objects: list[PlacedObject], *, support_z: float, sample_region: Rect, footprint_region: Rect,
                   workspace: Workspace, clearance: float, max_attempts: int, rng: np.random.Generator,
-                  obstacle: fcl.CollisionObject | None = None, what: str = "scene") -> None:
+                  obstacle: fcl.CollisionObject | None = None, what: str = "scene", restarts: int = 0) -> None:
     """Sets each object's world_from_object, one object after the other.
 
     Each try draws (x, y) uniform in sample_region and a yaw uniform in [0, 2 pi); it is kept when the
     whole footprint lies in footprint_region, some vertex lies in the workspace ball, and the object
     keeps `clearance` from the obstacle (if any) and from every object placed before it. Raises
-    RuntimeError naming `what` when an object finds no pose within max_attempts tries.
+    RuntimeError naming `what` when an object finds no pose within max_attempts tries, after `restarts`
+    fresh starts (all objects re-drawn from the same rng stream: still deterministic) have failed too.
     """
+    for restart in range(restarts + 1):
+        try:
+            return _place_once(objects, support_z=support_z, sample_region=sample_region,
+                               footprint_region=footprint_region, workspace=workspace, clearance=clearance,
+                               max_attempts=max_attempts, rng=rng, obstacle=obstacle, what=what)
+        except RuntimeError as err:
+            for obj in objects:
+                obj.world_from_object = None
+            if restart == restarts:
+                if restarts:
+                    raise RuntimeError(f"{err} ({restarts} restarts)") from None
+                raise
+
+
+def _place_once(objects: list[PlacedObject], *, support_z: float, sample_region: Rect, footprint_region: Rect,
+                workspace: Workspace, clearance: float, max_attempts: int, rng: np.random.Generator,
+                obstacle: fcl.CollisionObject | None, what: str) -> None:
     placed: list[tuple[PlacedObject, fcl.CollisionObject, np.ndarray]] = []
     for k, obj in enumerate(objects):
         vertices = obj.vertices.astype(np.float64)

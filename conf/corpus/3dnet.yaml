@@ -1,0 +1,12 @@
+# 3DNet-style folders on disk: corpus.root=<folder>/<class>/*.ply (class = folder name, z-up).
+name: 3dnet
+root: null  # required
+classes: null  # null: every class folder under root
+instances_per_class: null  # null: every usable file of each class
+test_fraction: 0.2
+seed: 0
+skip_bad: false
+target_size: [0.05, 0.075]
+scale_mode: min_width
+up_axis: z
+non_watertight: hull

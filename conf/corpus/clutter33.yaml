@@ -1,0 +1,7 @@
+# 33 procedural classes (components/corpus/shapes.py: CLUTTER33), the stand-in for the seed's 3DNet set.
+# classes: null = all 33; instance-level split; sampling is uniform over classes.
+name: clutter33
+classes: null
+instances_per_class: 20
+test_fraction: 0.2
+seed: 0
