@@ -67,3 +67,18 @@ def test_store_root_and_executor_never_enter_keys(base):
 
 def test_seed_changes_scenes(base):
     assert "scene" in _changed(base, _keys(["seed=1"]))
+
+
+def test_mixed_reuses_single_environment_keys():
+    def per_scene_keys(experiment):
+        tasks = build_tasks(compose_config([f"+experiment={experiment}", "scene.n_train=3", "scene.n_test=2"]))
+        return {t.key for t in tasks if t.split is not None}, tasks
+
+    tabletop, _ = per_scene_keys("tabletop_mugs")
+    box, _ = per_scene_keys("box_mugs")
+    mixed, tasks = per_scene_keys("mixed_mugs")
+    assert mixed == tabletop | box and not tabletop & box
+    scenes = [t for t in tasks if t.stage == "scene"]
+    assert len(scenes) == 2 * (3 + 2)
+    assert sorted(t.scene for t in scenes if t.split == "train") == list(range(6))  # positions unique per split
+    assert {t.environment for t in scenes} == {"tabletop", "box"}
