@@ -9,6 +9,9 @@ from pipeline.keys import content_key
 from pipeline.stage import STAGES, Stage, select
 
 SPLITS = ("train", "test")
+# Roles of scenes: validation scenes come from the train split (train-split objects), after the training
+# scenes, so that they never overlap a training scene of the same run.
+ROLES = ("train", "val", "test")
 
 
 @dataclass(frozen=True)
@@ -20,6 +23,7 @@ class Task:
     split: str | None = None
     scene: int | None = None
     environment: str | None = None  # the scene's environment name (a mixed dataset has several)
+    role: str | None = None  # "train" | "val" | "test" for per-scene tasks
 
     @property
     def id(self) -> str:
@@ -31,7 +35,9 @@ def stage_params(stage: Stage, config: dict) -> dict:
 
 
 def scene_counts(config: dict) -> dict[str, int]:
-    return {"train": int(select(config, "scene.n_train")), "test": int(select(config, "scene.n_test"))}
+    """Scenes per role and environment part."""
+    scene = select(config, "scene")
+    return {"train": int(scene["n_train"]), "val": int(scene.get("n_val") or 0), "test": int(scene["n_test"])}
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,7 @@ class SceneSlot:
     index: int
     position: int
     environment: dict = field(hash=False, compare=False)
+    role: str = "train"
 
 
 def scene_slots(config: dict) -> list[SceneSlot]:
@@ -52,12 +59,14 @@ def scene_slots(config: dict) -> list[SceneSlot]:
     parts = environment.get("parts") if isinstance(environment, dict) else None
     part_configs = [parts[name] for name in parts] if parts else [environment]
     slots = []
-    for split in SPLITS:
-        position = 0
+    position = {split: 0 for split in SPLITS}
+    for role in ROLES:
+        split = "test" if role == "test" else "train"
+        first = counts["train"] if role == "val" else 0
         for part in part_configs:
-            for index in range(counts[split]):
-                slots.append(SceneSlot(split, index, position, part))
-                position += 1
+            for index in range(first, first + counts[role]):
+                slots.append(SceneSlot(split, index, position[split], part, role))
+                position[split] += 1
     return slots
 
 
@@ -81,20 +90,21 @@ def build_tasks(config: dict) -> list[Task]:
                 dep = by_scene[(name, slot.split, slot.position)]
                 inputs[name] = (dep.stage, dep.key)
             key = content_key(stage.name, stage.version, params, {n: k for n, (_, k) in inputs.items()})
-            task = Task(stage.name, key, params, inputs, slot.split, slot.position, slot.environment.get("name"))
+            task = Task(stage.name, key, params, inputs, slot.split, slot.position, slot.environment.get("name"),
+                        slot.role)
             by_scene[(stage.name, slot.split, slot.position)] = task
             tasks.append(task)
-    positions = {split: sum(1 for s in slots if s.split == split) for split in SPLITS}
+    by_role = {role: [s for s in slots if s.role == role] for role in ROLES}
     by_aggregate: dict[str, Task] = {}
     for stage in aggregates:
         params = stage_params(stage, config)
         inputs = {}
         for name in stage.inputs:
             if "@" in name:
-                source, split = name.split("@")
-                for index in range(positions[split]):
-                    dep = by_scene[(source, split, index)]
-                    inputs[f"{source}@{split}/{index:05d}"] = (dep.stage, dep.key)
+                source, role = name.split("@")
+                for slot in by_role[role]:
+                    dep = by_scene[(source, slot.split, slot.position)]
+                    inputs[f"{source}@{role}/{slot.position:05d}"] = (dep.stage, dep.key)
             else:
                 dep = by_aggregate[name]
                 inputs[name] = (dep.stage, dep.key)

@@ -179,11 +179,14 @@ def _stack(inputs: dict, prefix: str):
             np.stack([v["mask"] for v in views]))
 
 
-@register("train", "1", reads=("model", "train", "loss", "seed"), inputs=("encode@train",), per_scene=False)
+@register("train", "2", reads=("model", "train", "loss", "seed"), inputs=("encode@train",), per_scene=False)
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.learn.train import TrainParams, state_dict_to_bytes, train_fcn
 
     x, y, mask = _stack(inputs, "encode@train/")
+    blank_depth = bool(params["model"].get("blank_depth", False))
+    if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
+        x[:, 0] = 0.0
     train_params = TrainParams.from_dict({
         **params["train"], "width": params["model"]["width"],
         "alpha": params["loss"]["alpha"], "gamma": params["loss"]["gamma"], "targeted": params["loss"]["targeted"],
@@ -196,17 +199,47 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                for k in result.history[0] if k != "epoch"} if result.history else {}
     arrays = {"checkpoint": blob, **{f"history/{k}": v for k, v in history.items()}}
     return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
-                                "n_proposals": int(mask.sum())})
+                                "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
+                                "blank_depth": blank_depth})
 
 
-@register("evaluate", "1", reads=("evaluate",), inputs=("train", "encode@test"), per_scene=False)
+@register("evaluate", "2", reads=("evaluate",), inputs=("train", "encode@test", "encode@val"), per_scene=False)
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.metrics import binary_metrics
+    from components.evaluate.ranking import auroc, average_precision, calibrate_threshold
     from components.learn.train import load_state_dict_bytes, predict_proba
 
-    x, y, mask = _stack(inputs, "encode@test/")
+    cfg = params["evaluate"]
     trained = inputs["train"]
     state = load_state_dict_bytes(trained["checkpoint"].tobytes())
-    p = predict_proba(state, trained.attrs["model"], x, device=ctx.device)
-    metrics = binary_metrics(p, y, mask, threshold=params["evaluate"]["threshold"]).to_dict()
-    return StageOutput({"p": p.astype(np.float32)}, {"metrics": metrics, "n_scenes": int(x.shape[0])})
+
+    def predict(prefix: str):
+        x, y, mask = _stack(inputs, prefix)
+        if trained.attrs.get("blank_depth"):
+            x[:, 0] = 0.0
+        return predict_proba(state, trained.attrs["model"], x, device=ctx.device), y, mask
+
+    p, y, mask = predict("encode@test/")
+    metrics = binary_metrics(p, y, mask, threshold=cfg["threshold"]).to_dict()
+    metrics["auroc"] = auroc(p, y, mask)
+    metrics["average_precision"] = average_precision(p, y, mask)
+    # Majority class of the training labels, applied to every test proposal.
+    train_rate = trained.attrs["n_reachable"] / max(1, trained.attrs["n_proposals"])
+    majority_reachable = train_rate >= 0.5
+    test_rate = float(y[mask].mean()) if mask.any() else None
+    metrics["majority"] = {
+        "predicts": "reachable" if majority_reachable else "unreachable",
+        "accuracy": None if test_rate is None else (test_rate if majority_reachable else 1.0 - test_rate),
+        "safety": test_rate if majority_reachable else None}
+    arrays = {"p": p.astype(np.float32)}
+    if any(name.startswith("encode@val/") for name in inputs):
+        p_val, y_val, mask_val = predict("encode@val/")
+        calibration = calibrate_threshold(p_val, y_val, mask_val, target_safety=cfg["target_safety"])
+        calibrated = {"target_safety": cfg["target_safety"], "threshold": calibration.threshold,
+                      "validation_safety": calibration.validation_safety,
+                      "validation_recall": calibration.validation_recall}
+        if calibration.threshold is not None:
+            at = binary_metrics(p, y, mask, threshold=calibration.threshold).to_dict()
+            calibrated.update(test_safety=at["safety"], test_recall=at["recall"], test_accuracy=at["accuracy"])
+        metrics["calibrated"] = calibrated
+    return StageOutput(arrays, {"metrics": metrics, "n_scenes": int(p.shape[0])})

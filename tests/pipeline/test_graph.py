@@ -25,7 +25,11 @@ def base():
 def test_graph_has_every_stage_per_scene_plus_aggregates(base):
     tasks = build_tasks(compose_config(["+experiment=smoke"]))
     counts = {s: sum(1 for t in tasks if t.stage == s) for s in STAGES}
-    assert counts == {**{s: 9 for s in STAGES[:7]}, "train": 1, "evaluate": 1}
+    assert counts == {**{s: 6 + 2 + 3 for s in STAGES[:7]}, "train": 1, "evaluate": 1}  # train, val, test
+    roles = [t.role for t in tasks if t.stage == "scene"]
+    assert roles == ["train"] * 6 + ["val"] * 2 + ["test"] * 3
+    scenes = [t for t in tasks if t.stage == "scene"]
+    assert [t.params["index"] for t in scenes if t.role != "test"] == list(range(8))  # val follows train
     assert len({t.key for t in tasks}) == len(tasks)
 
 
@@ -52,6 +56,7 @@ def test_render_backend_touches_render_and_after(base):
 
 def test_evaluate_threshold_touches_evaluate_only(base):
     assert _changed(base, _keys(["evaluate.threshold=0.6"])) == ["evaluate"]
+    assert _changed(base, _keys(["evaluate.target_safety=0.9"])) == ["evaluate"]
 
 
 def test_more_train_scenes_keeps_existing_scene_keys(base):
@@ -71,7 +76,7 @@ def test_seed_changes_scenes(base):
 
 def test_mixed_reuses_single_environment_keys():
     def per_scene_keys(experiment):
-        tasks = build_tasks(compose_config([f"+experiment={experiment}", "scene.n_train=3", "scene.n_test=2"]))
+        tasks = build_tasks(compose_config([f"+experiment={experiment}", "scene.n_train=3", "scene.n_val=1", "scene.n_test=2"]))
         return {t.key for t in tasks if t.split is not None}, tasks
 
     tabletop, _ = per_scene_keys("tabletop_mugs")
@@ -79,6 +84,6 @@ def test_mixed_reuses_single_environment_keys():
     mixed, tasks = per_scene_keys("mixed_mugs")
     assert mixed == tabletop | box and not tabletop & box
     scenes = [t for t in tasks if t.stage == "scene"]
-    assert len(scenes) == 2 * (3 + 2)
-    assert sorted(t.scene for t in scenes if t.split == "train") == list(range(6))  # positions unique per split
+    assert len(scenes) == 2 * (3 + 1 + 2)
+    assert sorted(t.scene for t in scenes if t.split == "train") == list(range(8))  # positions unique per split (train, then val)
     assert {t.environment for t in scenes} == {"tabletop", "box"}
