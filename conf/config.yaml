@@ -19,11 +19,15 @@ seed: 0
 device: cpu  # cpu | cuda: where IK and training run (never part of a key for the label stages)
 
 store:
-  root: ${hydra:runtime.cwd}/store
+  root: ${hydra:runtime.cwd}/store  # a folder, or an fsspec URL every worker reaches (s3://bucket/prefix, ...)
+  storage_options: {}  # passed to fsspec for a URL root (credentials come from the usual environment)
+  verify: true  # re-hash cached artifacts before trusting them; a corrupt one is moved aside and recomputed
+  clean_tmp_after_s: 3600  # remove temp leftovers (.tmp-*) of killed runs older than this; null keeps them
 
 scene:
   n_objects: 3
-  # n_train / n_test come from the scale group
+  # n_train / n_val / n_test come from the scale group; validation scenes (train-split objects)
+  # follow the training scenes and calibrate the safety threshold
 
 grasps:
   max_proposals: null  # cap per scene (a seeded subset), null = every proposal
@@ -51,6 +55,7 @@ train:
 
 evaluate:
   threshold: 0.5
+  target_safety: 0.95  # calibrated threshold: the validation scenes pick the lowest threshold reaching it
 
 progress: true
 
