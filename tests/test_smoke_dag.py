@@ -138,3 +138,19 @@ def test_ik_and_labels_agree_with_pybullet(smoke, tmp_path):
         robot.close()
     assert total > 0
     assert agree / total >= 0.9
+
+
+def test_report_is_generated_from_the_manifest(smoke, tmp_path):
+    base, _, manifest = smoke
+    out = tmp_path / "docs" / "results.md"
+    proc = subprocess.run([sys.executable, "-m", "pipeline.report", str(base / "run1"), "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    text = out.read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| smoke |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[6] == f"{100 * manifest['metrics']['accuracy']:.1f}"  # the accuracy is the manifest's
+    assert (tmp_path / "docs" / "img" / "results" / "prediction_smoke_none.png").is_file()
+    missing = subprocess.run([sys.executable, "-m", "pipeline.report", str(tmp_path / "nothing")], cwd=ROOT,
+                             capture_output=True, text=True, timeout=120)
+    assert missing.returncode == 2 and "neither a manifest.json nor a folder" in missing.stderr
