@@ -30,7 +30,7 @@ def run(run_dir: Path, store: Path, *overrides: str) -> dict:
 
 
 def test_box_mugs_runs_and_its_scenes_are_inside_the_box(tmp_path):
-    manifest = run(tmp_path / "run", tmp_path / "store", "+experiment=box_mugs", "scene.n_train=4", "scene.n_test=2",
+    manifest = run(tmp_path / "run", tmp_path / "store", "+experiment=box_mugs", "scene.n_train=4", "scene.n_val=0", "scene.n_test=2",
                    "camera.width=64", "camera.height=48")
     assert {t["stage"] for t in manifest["tasks"]} == STAGES
     assert manifest["metrics"]["n_proposals"] > 0
@@ -51,7 +51,7 @@ def test_box_mugs_runs_and_its_scenes_are_inside_the_box(tmp_path):
 def test_3dnet_folder_runs_the_smoke_dag(tmp_path):
     root = make_3dnet(tmp_path / "3dnet")
     manifest = run(tmp_path / "run", tmp_path / "store", "+experiment=smoke", "corpus=3dnet", f"corpus.root={root}",
-                   "scene.n_train=2", "scene.n_test=1", "camera.width=48", "camera.height=36")
+                   "scene.n_train=2", "scene.n_val=0", "scene.n_test=1", "camera.width=48", "camera.height=36")
     assert {t["stage"] for t in manifest["tasks"]} == STAGES
     scenes = cc.by_scene(manifest, "scene")
     classes = {p.name for p in root.iterdir()}

@@ -7,7 +7,7 @@ name: smoke
 scene:
   n_objects: 3
   n_train: 6
-  n_val: 2
+  n_val: 1
   n_test: 3
 camera:
   width: 64

@@ -25,11 +25,11 @@ def base():
 def test_graph_has_every_stage_per_scene_plus_aggregates(base):
     tasks = build_tasks(compose_config(["+experiment=smoke"]))
     counts = {s: sum(1 for t in tasks if t.stage == s) for s in STAGES}
-    assert counts == {**{s: 6 + 2 + 3 for s in STAGES[:7]}, "train": 1, "evaluate": 1}  # train, val, test
+    assert counts == {**{s: 6 + 1 + 3 for s in STAGES[:7]}, "train": 1, "evaluate": 1}  # train, val, test
     roles = [t.role for t in tasks if t.stage == "scene"]
-    assert roles == ["train"] * 6 + ["val"] * 2 + ["test"] * 3
+    assert roles == ["train"] * 6 + ["val"] * 1 + ["test"] * 3
     scenes = [t for t in tasks if t.stage == "scene"]
-    assert [t.params["index"] for t in scenes if t.role != "test"] == list(range(8))  # val follows train
+    assert [t.params["index"] for t in scenes if t.role != "test"] == list(range(7))  # val follows train
     assert len({t.key for t in tasks}) == len(tasks)
 
 
