@@ -10,7 +10,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from pipeline.execute import Runtime, TaskFailed, run_tasks, stage_summary
+from pipeline.execute import ExecutorError, Runtime, TaskFailed, run_tasks, stage_summary, thread_counts
 from pipeline.graph import build_tasks
 from pipeline.store import Store, StoreError
 from pipeline.validate import ConfigError, validate_config
@@ -21,22 +21,23 @@ def run(config: dict, run_dir: Path) -> dict:
     import pipeline.stages  # noqa: F401  (registers the stages)
 
     validate_config(config)
-    store = Store(config["store"]["root"])
-    store.prepare()
+    store_cfg = config["store"]
+    store = Store(store_cfg["root"], store_cfg.get("storage_options") or {})
+    store.prepare(clean_tmp_after_s=store_cfg.get("clean_tmp_after_s", 3600))
     tasks = build_tasks(config)
     executor = config["executor"]
-    workers = int(executor.get("n_workers") or 1)
-    cores = os.cpu_count() or 1
-    runtime = Runtime(store_root=str(store.root), device=str(config["device"]),
-                      threads_per_task=max(1, cores // workers), threads_aggregate=cores,
-                      log_dir=str(run_dir / "logs"))
+    runtime = Runtime(store_root=str(store.root), device=str(config["device"]), log_dir=str(run_dir / "logs"),
+                      storage_options=store_cfg.get("storage_options") or {},
+                      verify=bool(store_cfg.get("verify", True)), aggregate_device=executor.get("train_device"),
+                      **thread_counts(executor))
     started = time.perf_counter()
     records = run_tasks(tasks, runtime, executor, progress=bool(config.get("progress", True)))
     metrics = None
     for record in records:
         if record["stage"] == "evaluate":
-            metrics = store.open("evaluate", record["key"]).attrs["metrics"]
-    manifest = {"store": str(store.root), "name": config.get("name"), "tasks": records, "metrics": metrics,
+            metrics = store.open("evaluate", record["key"], check=False).attrs["metrics"]
+    manifest = {"store": str(store.root), "name": config.get("name"), "config": config, "tasks": records,
+                "metrics": metrics,
                 "seconds": time.perf_counter() - started}
     run_dir.mkdir(parents=True, exist_ok=True)
     tmp = run_dir / ".manifest.json.tmp"
@@ -44,11 +45,32 @@ def run(config: dict, run_dir: Path) -> dict:
     os.replace(tmp, run_dir / "manifest.json")
     for line in stage_summary(records):
         print(line)
+    for line in proposal_warnings(store, records):
+        print(f"warning: {line}", file=sys.stderr)
     if metrics is not None:
-        print(f"[{config.get('name')}] accuracy {metrics['accuracy']:.3f}  safety "
+        print(f"[{config.get('name')}] accuracy {_fmt(metrics['accuracy'])}  safety "
               f"{_fmt(metrics['safety'])}  recall {_fmt(metrics.get('recall'))}  "
               f"proposals {metrics['n_proposals']}  ({manifest['seconds']:.1f} s)")
     return manifest
+
+
+def proposal_warnings(store: Store, records: list[dict]) -> list[str]:
+    """Say so when a split has no grasp proposals at all (e.g. a camera that sees no object): the run goes
+    through, but a model trained on nothing, or metrics over nothing, must not pass unnoticed."""
+    out = []
+    for record in records:
+        if record["stage"] not in ("train", "evaluate"):
+            continue
+        attrs = store.open(record["stage"], record["key"], check=False).attrs
+        n = attrs.get("n_proposals") if record["stage"] == "train" else (attrs.get("metrics") or {}).get("n_proposals")
+        if n == 0:
+            split = "train" if record["stage"] == "train" else "test"
+            scenes = sum(1 for r in records if r["stage"] == "grasps" and r["split"] == split)
+            what = ("the model was trained on nothing" if split == "train"
+                    else "accuracy and safety are undefined")
+            out.append(f"0 grasp proposals in all {scenes} {split} scenes (does the camera see any object? "
+                       f"check camera.eye / camera.target): {what}")
+    return out
 
 
 def _fmt(value) -> str:
@@ -64,7 +86,7 @@ def main(cfg: DictConfig) -> None:
     config = OmegaConf.to_container(cfg, resolve=True)
     try:
         run(config, run_dir)
-    except (ConfigError, StoreError, TaskFailed, KeyError, FileNotFoundError) as err:
+    except (ConfigError, StoreError, TaskFailed, ExecutorError, KeyError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
 

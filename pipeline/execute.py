@@ -1,12 +1,15 @@
-"""Run the task list as a Dask graph on a local scheduler and collect one record per task."""
+"""Run the task list as one Dask graph: on a local scheduler (threads, processes, sync) or on a
+dask.distributed cluster (a LocalCluster of processes, or an existing scheduler), one record per task."""
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import sys
 import time
 import traceback
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import dask
 import dask.multiprocessing
@@ -15,20 +18,45 @@ from dask.diagnostics import ProgressBar
 
 from pipeline.graph import Task
 from pipeline.stage import STAGES, RunContext
-from pipeline.store import Store
+from pipeline.store import CorruptArtifact, Store
+
+RUN_SPECIFIC_SUFFIX = "_seconds"  # attrs named *_seconds are measurements of this run: manifest, not artifact
 
 
 class TaskFailed(RuntimeError):
     pass
 
 
+class ExecutorError(RuntimeError):
+    """The executor could not start, or its cluster cannot run this graph (named, before any task runs)."""
+
+
 @dataclass(frozen=True)
 class Runtime:
     store_root: str
     device: str
-    threads_per_task: int
-    threads_aggregate: int
+    threads_per_task: int  # torch threads of a per-scene task; 0 = the worker's cores / its thread count
+    threads_aggregate: int  # torch threads of train / evaluate; 0 = the worker's cores
     log_dir: str | None
+    storage_options: dict = field(default_factory=dict)
+    verify: bool = True  # re-hash a cached artifact before trusting it (a corrupt one is moved aside and recomputed)
+    aggregate_device: str | None = None  # device of train / evaluate (None = device)
+
+
+def thread_counts(executor: dict) -> dict:
+    """Torch threads per task, so that concurrent tasks share the cores instead of oversubscribing them."""
+    cores = os.cpu_count() or 1
+    kind = executor.get("name", "threads")
+    if kind == "distributed":
+        if executor.get("address"):  # workers elsewhere: each resolves against its own cores
+            auto = {"threads_per_task": 0, "threads_aggregate": 0}
+        else:
+            slots = int(executor.get("n_workers") or 1) * int(executor.get("threads_per_worker") or 1)
+            auto = {"threads_per_task": max(1, cores // slots), "threads_aggregate": cores}
+        return {"threads_per_task": int(executor.get("task_threads") or auto["threads_per_task"]),
+                "threads_aggregate": int(executor.get("train_threads") or auto["threads_aggregate"])}
+    slots = int(executor.get("n_workers") or 1)
+    return {"threads_per_task": max(1, cores // slots), "threads_aggregate": cores}
 
 
 def _set_threads(n: int) -> None:
@@ -38,25 +66,69 @@ def _set_threads(n: int) -> None:
         torch.set_num_threads(n)
 
 
+def _worker_address() -> str | None:
+    """The dask.distributed worker running this task (None under a local scheduler)."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
+
+
+def _threads(runtime: Runtime, per_scene: bool) -> int:
+    n = runtime.threads_per_task if per_scene else runtime.threads_aggregate
+    if n > 0:
+        return n
+    cores = os.cpu_count() or 1
+    if not per_scene:
+        return cores
+    try:
+        from distributed import get_worker
+
+        return max(1, cores // get_worker().state.nthreads)
+    except (ImportError, ValueError):
+        return 1
+
+
 def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     """Compute one artifact unless the store already holds it. Runs in a worker; plain data in and out."""
     import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
 
-    store = Store(runtime.store_root)
+    store = Store(runtime.store_root, runtime.storage_options)
     start = time.perf_counter()
     record = {"stage": task.stage, "key": task.key, "path": str(store.path(task.stage, task.key)),
-              "split": task.split, "scene": task.scene, "environment": task.environment}
-    if store.exists(task.stage, task.key):
-        return {**record, "status": "cached", "seconds": time.perf_counter() - start}
+              "split": task.split, "scene": task.scene, "environment": task.environment, "role": task.role}
+    worker = _worker_address()
+    if worker is not None:
+        record["worker"] = worker
+    where = f"stage {task.stage!r}" + (f" ({task.split} scene {task.scene})" if task.split else "")
+    try:
+        if store.exists(task.stage, task.key):
+            # Metadata is always read (format, names); with verify every array is re-hashed too.
+            problems = store.problems(task.stage, task.key, full=runtime.verify)
+            if not problems:
+                return {**record, "status": "cached", "seconds": time.perf_counter() - start}
+            moved = store.quarantine(task.stage, task.key)
+            print(f"warning: {store.path(task.stage, task.key)} is corrupt ({'; '.join(problems)}); "
+                  f"moved aside to {moved}, recomputing", file=_real_stderr(), flush=True)
+            record["repaired"] = problems
+    except Exception as err:  # an incompatible store format, an unreachable store
+        detail = "".join(traceback.format_exception_only(type(err), err)).strip()
+        raise TaskFailed(f"{where}: {detail}") from err
     stage = STAGES[task.stage]
-    threads = runtime.threads_per_task if stage.per_scene else runtime.threads_aggregate
+    threads = _threads(runtime, stage.per_scene)
     _set_threads(threads)
     log_dir = os.path.join(runtime.log_dir, task.stage, task.key[:16]) if runtime.log_dir else None
-    context = RunContext(device=runtime.device, num_threads=threads, log_dir=log_dir)
-    where = f"stage {task.stage!r}" + (f" ({task.split} scene {task.scene})" if task.split else "")
+    device = runtime.device if stage.per_scene or not runtime.aggregate_device else runtime.aggregate_device
+    context = RunContext(device=device, num_threads=threads, log_dir=log_dir)
     try:
         inputs = {name: store.open(stage_name, key) for name, (stage_name, key) in task.inputs.items()}
         output = stage.fn(task.params, inputs, context)
+        timings = {k: v for k, v in output.attrs.items() if k.endswith(RUN_SPECIFIC_SUFFIX)}
+        if timings:  # keep the artifact a function of its key alone: timings go to the manifest
+            output = type(output)(output.arrays, {k: v for k, v in output.attrs.items() if k not in timings})
+            record["timings"] = timings
         attrs = {"stage": task.stage, "key": task.key, "version": stage.version, "params": task.params,
                  "inputs": {name: key for name, (_, key) in task.inputs.items()}}
         if task.split is not None:
@@ -64,24 +136,60 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
         store.write(task.stage, task.key, output, attrs)
     except TaskFailed:
         raise
+    except CorruptArtifact as err:
+        raise TaskFailed(f"{where} refused a corrupt input: {err}; run with store.verify=true to recompute it, "
+                         "or delete it") from err
     except Exception as err:
         detail = "".join(traceback.format_exception_only(type(err), err)).strip()
         raise TaskFailed(f"{where} failed: {detail}") from err
     return {**record, "status": "computed", "seconds": time.perf_counter() - start}
 
 
+def _real_stderr():
+    """The process's stderr: stage code run in threads may have left sys.stderr swapped (contextlib.redirect_*
+    is not thread-safe), and a warning must not vanish into someone's StringIO."""
+    return sys.__stderr__ or sys.stderr
+
+
+@contextlib.contextmanager
+def _keep_streams():
+    """Undo any sys.stdout / sys.stderr swap that tasks run in this process leaked (see _real_stderr)."""
+    streams = sys.stdout, sys.stderr
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = streams
+
+
 def _collect(*records: dict) -> list[dict]:
     return list(records)
 
 
-def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool = True) -> list[dict]:
-    """One Dask task per Task; dependencies follow the artifact inputs."""
-    graph: dict = {}
+def build_graph(tasks: list[Task], runtime: Runtime, executor: dict):
+    """The one Dask graph every executor runs: a node per Task (dependencies follow the artifact inputs)
+    plus "collect". Aggregate tasks (train, evaluate) sit in their own layer, annotated with
+    `executor.train_resources` (dask.distributed routes them to a worker that offers those resources)."""
+    from dask.highlevelgraph import HighLevelGraph, MaterializedLayer
+
+    per_scene, aggregate = {}, {}
     for task in tasks:
         deps = [f"{stage}-{key}" for stage, key in task.inputs.values()]
-        graph[task.id] = (run_task, task, runtime, *deps)
-    graph["collect"] = (_collect, *[t.id for t in tasks])
+        (per_scene if STAGES[task.stage].per_scene else aggregate)[task.id] = (run_task, task, runtime, *deps)
+    resources = executor.get("train_resources") or None
+    layers = {"labels": MaterializedLayer(per_scene),
+              "aggregates": MaterializedLayer(aggregate, annotations={"resources": dict(resources)} if resources else None),
+              "collect": MaterializedLayer({"collect": (_collect, *[t.id for t in tasks])})}
+    dependencies = {"labels": set(), "aggregates": {"labels"}, "collect": {"labels", "aggregates"}}
+    return HighLevelGraph(layers, dependencies)
+
+
+def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool = True) -> list[dict]:
+    graph = build_graph(tasks, runtime, executor)
     kind = executor.get("name", "threads")
+    if kind == "distributed":
+        with open_cluster(executor) as client:
+            return run_on_client(client, graph, progress)
+    graph = dict(graph)
     workers = int(executor.get("n_workers") or 1)
     if kind == "threads":
         get = dask.threaded.get
@@ -94,11 +202,133 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
         get = dask.get
         kwargs = {}
     else:
-        raise ValueError(f"executor={kind!r} is not one of threads, processes, sync")
-    if progress:
-        with ProgressBar(out=sys.stderr, dt=0.5):
-            return get(graph, "collect", **kwargs)
-    return get(graph, "collect", **kwargs)
+        raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
+    with _keep_streams():
+        if progress:
+            with ProgressBar(out=sys.stderr, dt=0.5):
+                return get(graph, "collect", **kwargs)
+        return get(graph, "collect", **kwargs)
+
+
+# ---------------------------------------------------------------- dask.distributed
+
+
+@contextlib.contextmanager
+def open_cluster(executor: dict):
+    """A distributed Client: joined to `executor.address`, or to a LocalCluster of processes started here
+    (closed on exit). Prints the dashboard address; checks that some worker offers `train_resources`."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as err:  # pragma: no cover - a declared dependency
+        raise ExecutorError(f"executor=distributed needs dask.distributed: {err}") from err
+    address = executor.get("address")
+    timeout = float(executor.get("connect_timeout_s") or 30)
+    cluster = None
+    quiet = _QuietDistributed()
+    try:
+        if address:
+            try:
+                client = Client(address, timeout=timeout)
+            except (OSError, TimeoutError) as err:
+                raise ExecutorError(f"executor.address={address!r}: cannot reach the scheduler: {err}") from err
+        else:
+            dashboard = executor.get("dashboard_address")
+            cluster = LocalCluster(n_workers=int(executor.get("n_workers") or 1),
+                                   threads_per_worker=int(executor.get("threads_per_worker") or 1),
+                                   processes=True, host=executor.get("host") or "127.0.0.1",
+                                   dashboard_address=dashboard if dashboard is not None else ":0",
+                                   memory_limit=executor.get("memory_limit", "auto"),
+                                   resources=executor.get("worker_resources") or None,
+                                   silence_logs=logging.WARNING)
+            client = Client(cluster, timeout=timeout)
+    except ExecutorError:
+        raise
+    except Exception as err:
+        if cluster is not None:
+            cluster.close()
+        raise ExecutorError(f"executor=distributed: could not start a LocalCluster: {err}") from err
+    try:
+        _announce(client, address)
+        _check_resources(client, executor, timeout)
+        yield client
+    finally:
+        quiet.closing()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+        quiet.restore()
+
+
+class _QuietDistributed:
+    """distributed logs every connection at INFO (Hydra shows INFO): keep warnings, and at shutdown drop the
+    nanny's benign "still alive after 4.0 seconds, killing" about worker processes slow to exit."""
+
+    def __init__(self):
+        self.loggers = {name: logging.getLogger(name) for name in ("distributed", "distributed.nanny")}
+        self.levels = {name: lg.level for name, lg in self.loggers.items()}
+        self.loggers["distributed"].setLevel(logging.WARNING)
+
+    def closing(self) -> None:
+        self.loggers["distributed.nanny"].setLevel(logging.ERROR)
+
+    def restore(self) -> None:
+        for name, lg in self.loggers.items():
+            lg.setLevel(self.levels[name])
+
+
+def _announce(client, address) -> None:
+    link = client.dashboard_link
+    try:
+        import bokeh  # noqa: F401
+
+        served = ""
+    except ImportError:
+        served = " (diagnostic pages need bokeh>=3.1 on the scheduler)"
+    where = f"scheduler {address}" if address else f"LocalCluster at {client.scheduler.address}"
+    print(f"dask: {where}, dashboard {link}{served}", flush=True)
+
+
+def _check_resources(client, executor: dict, timeout: float) -> None:
+    """Fail now, not hang, when no worker can run train/evaluate."""
+    wanted = executor.get("train_resources") or {}
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except (TimeoutError, OSError) as err:
+        raise ExecutorError(f"executor=distributed: no worker joined the scheduler within {timeout:g} s") from err
+    if not wanted:
+        return
+    workers = client.scheduler_info(n_workers=-1)["workers"] if _accepts_n_workers(client) else \
+        client.scheduler_info()["workers"]
+    for info in workers.values():
+        offered = info.get("resources") or {}
+        if all(offered.get(name, 0) >= amount for name, amount in wanted.items()):
+            return
+    offered = {addr: info.get("resources") or {} for addr, info in workers.items()}
+    raise ExecutorError(f"executor.train_resources={dict(wanted)!r}: no worker offers them (workers offer "
+                        f"{offered}); start one with `dask worker ... --resources "
+                        f"\"{' '.join(f'{k}={v}' for k, v in wanted.items())}\"`")
+
+
+def _accepts_n_workers(client) -> bool:
+    import inspect
+
+    return "n_workers" in inspect.signature(client.scheduler_info).parameters
+
+
+def run_on_client(client, graph, progress: bool = True) -> list[dict]:
+    from distributed import KilledWorker, progress as progress_bar
+
+    futures = client.get(graph, ["collect"], sync=False)
+    try:
+        if progress:
+            progress_bar(futures)
+        [records] = client.gather(futures)
+        return records
+    except KilledWorker as err:
+        raise TaskFailed(f"task {err.task!r} killed its worker too often ({err}): see the worker logs") from err
+    finally:
+        for future in futures:
+            future.release()
 
 
 def stage_summary(records: list[dict]) -> list[str]:

@@ -1,10 +1,20 @@
-"""The artifact store: one Zarr v3 group per (stage, key), visible under its final name only when complete."""
+"""The artifact store: one Zarr v3 group per (stage, key), visible under its final name only when complete.
+
+`store.root` is a local path or an fsspec URL (`s3://bucket/prefix`, `gs://...`, `file:///...`,
+`memory://...`). A local path writes the group into a dot-named temp folder beside its final name and
+renames it into place (atomic on one POSIX filesystem). A URL writes the same bytes (the group is
+built in a local temp folder first) under a dot-named temp prefix and then moves them file by file to
+the final prefix, the group's own `zarr.json` last: an artifact "exists" once that file is there, so a
+reader never sees a partial artifact, but on an object store the move is a copy then a delete per
+object, not one atomic rename (see docs/data_format.md, "Atomicity")."""
 from __future__ import annotations
 
 import hashlib
 import json
 import os
 import shutil
+import tempfile
+import time
 import uuid
 from pathlib import Path
 from typing import Any
@@ -15,10 +25,17 @@ import zarr
 from pipeline.stage import ArtifactView, StageOutput
 
 STORE_FORMAT = 1  # bump when the on-disk layout of artifacts changes incompatibly
+MARKER = ".reachfcn-store.json"  # {"store_format": N} at the store root (dot-named: not an artifact)
+TMP_PREFIX = ".tmp-"  # work in progress, beside the final artifact
+CORRUPT_PREFIX = ".corrupt-"  # an artifact that failed verification, moved aside (kept for inspection)
 
 
 class StoreError(RuntimeError):
     pass
+
+
+class CorruptArtifact(StoreError):
+    """An artifact's bytes do not match its recorded checksums, or its metadata is unreadable."""
 
 
 def array_checksum(array: np.ndarray) -> str:
@@ -29,50 +46,178 @@ def array_checksum(array: np.ndarray) -> str:
     return h.hexdigest()
 
 
+def is_url(root: str | os.PathLike) -> bool:
+    return isinstance(root, str) and "://" in root
+
+
+def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
+    """The artifact's bytes, written into a local folder (the same for local and remote stores)."""
+    group = zarr.open_group(store=path, mode="w", zarr_format=3)
+    checksums = {}
+    for name in sorted(output.arrays):
+        array = np.asarray(output.arrays[name])
+        if array.dtype == object:
+            raise TypeError(f"array {name!r} has dtype object: only plain numeric arrays are stored (no pickle)")
+        parent = group
+        *folders, leaf = name.split("/")
+        for folder in folders:
+            parent = parent.require_group(folder)
+        chunks = tuple(max(1, s) for s in array.shape) if array.ndim else ()
+        parent.create_array(leaf, shape=array.shape, dtype=array.dtype, chunks=chunks or None,
+                            fill_value=None)[...] = array
+        checksums[name] = array_checksum(array)
+    all_attrs = dict(attrs)
+    all_attrs.update(output.attrs)
+    all_attrs["store_format"] = STORE_FORMAT
+    all_attrs["checksums"] = checksums
+    # Attributes are plain JSON: round-trip now so a non-serialisable value fails before the rename.
+    group.attrs.update(json.loads(json.dumps(all_attrs, allow_nan=False)))
+
+
 class Store:
-    def __init__(self, root: str | os.PathLike):
-        self.root = Path(root).expanduser().absolute()
+    def __init__(self, root: str | os.PathLike, storage_options: dict | None = None):
+        self.url = is_url(root)
+        self.storage_options = dict(storage_options or {})
+        if self.url:
+            import fsspec
 
-    def prepare(self) -> None:
-        """Create the root, or fail now (before any task runs) with the culprit named."""
-        try:
-            self.root.mkdir(parents=True, exist_ok=True)
-            probe = self.root / f".probe-{uuid.uuid4().hex}"
-            probe.write_bytes(b"")
-            probe.unlink()
-        except OSError as err:
-            raise StoreError(f"store.root={str(self.root)!r} is not writable: {err}") from err
+            self.fs, path = fsspec.core.url_to_fs(str(root), **self.storage_options)
+            self._base = path.rstrip("/")
+            self.root: Path | str = self.fs.unstrip_protocol(self._base)
+            protocols = self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,)
+            self._local_fs = "file" in protocols  # folders must exist before files go in
+        else:
+            self.fs = None
+            self.root = Path(root).expanduser().absolute()
 
-    def path(self, stage: str, key: str) -> Path:
+    # ---------------------------------------------------------------- paths
+
+    def path(self, stage: str, key: str) -> Path | str:
+        """The artifact's location: a local Path, or a full URL for an fsspec store."""
+        if self.url:
+            return self.fs.unstrip_protocol(self._fspath(stage, key))
         return self.root / stage / key
 
+    def _fspath(self, *parts: str) -> str:
+        return "/".join([self._base, *parts])
+
+    def __repr__(self) -> str:
+        return f"Store({str(self.root)!r})"
+
+    # ---------------------------------------------------------------- setup
+
+    def prepare(self, clean_tmp_after_s: float | None = 3600.0) -> None:
+        """Create the root, or fail now (before any task runs) with the culprit named; check the store's
+        format marker (write it into a new store); remove temp leftovers older than clean_tmp_after_s."""
+        probe = f".probe-{uuid.uuid4().hex}"
+        try:
+            if self.url:
+                self.fs.makedirs(self._base, exist_ok=True)
+                self.fs.pipe_file(self._fspath(probe), b"")
+                self.fs.rm_file(self._fspath(probe))
+            else:
+                self.root.mkdir(parents=True, exist_ok=True)
+                (self.root / probe).write_bytes(b"")
+                (self.root / probe).unlink()
+        except Exception as err:  # OSError locally; fsspec backends raise their own types
+            raise StoreError(f"store.root={str(self.root)!r} is not writable: {err}") from err
+        self._check_marker()
+        if clean_tmp_after_s is not None:
+            self.clean_tmp(clean_tmp_after_s)
+
+    def _read_bytes(self, rel: str) -> bytes | None:
+        try:
+            if self.url:
+                return self.fs.cat_file(self._fspath(rel))
+            return (self.root / rel).read_bytes()
+        except FileNotFoundError:
+            return None
+
+    def _check_marker(self) -> None:
+        raw = self._read_bytes(MARKER)
+        if raw is None:
+            data = json.dumps({"store_format": STORE_FORMAT}).encode()
+            if self.url:
+                self.fs.pipe_file(self._fspath(MARKER), data)
+            else:
+                tmp = self.root / f"{MARKER}.{uuid.uuid4().hex}"
+                tmp.write_bytes(data)
+                os.replace(tmp, self.root / MARKER)
+            return
+        try:
+            found = json.loads(raw).get("store_format")
+        except (ValueError, AttributeError):
+            found = "unreadable"
+        if found != STORE_FORMAT:
+            raise StoreError(f"store.root={str(self.root)!r} holds a store of format {found!r} ({MARKER}); this "
+                             f"version reads format {STORE_FORMAT}: use a new store.root or delete the old store")
+
+    def clean_tmp(self, older_than_s: float) -> list[str]:
+        """Remove temp leftovers (`.tmp-*` of killed runs) older than older_than_s; returns what went.
+        Age keeps a concurrent run's work in progress safe (a temp folder lives for one write)."""
+        removed, now = [], time.time()
+        for stage_dir in self._list(self._base if self.url else str(self.root)):
+            if os.path.basename(stage_dir).startswith("."):
+                continue
+            for entry in self._list(stage_dir):
+                if not os.path.basename(entry).startswith(TMP_PREFIX):
+                    continue
+                mtime = self._mtime(entry)
+                if mtime is not None and now - mtime > older_than_s:
+                    self._rmtree(entry)
+                    removed.append(entry)
+        return removed
+
+    def _list(self, path: str) -> list[str]:
+        try:
+            if self.url:
+                return [e["name"] for e in self.fs.ls(path, detail=True) if e.get("type") == "directory"]
+            return [e.path for e in os.scandir(path) if e.is_dir()]
+        except (FileNotFoundError, NotADirectoryError):
+            return []
+
+    def _mtime(self, path: str) -> float | None:
+        """Newest modification time under path (None when the backend does not say)."""
+        try:
+            if not self.url:
+                return max([os.stat(path).st_mtime] + [os.stat(os.path.join(d, f)).st_mtime
+                                                       for d, _, files in os.walk(path) for f in files])
+            stamps = []
+            for info in self.fs.find(path, detail=True).values():
+                for field in ("mtime", "LastModified", "updated", "created"):
+                    value = info.get(field)
+                    if value is not None:
+                        stamps.append(value.timestamp() if hasattr(value, "timestamp") else float(value))
+                        break
+            return max(stamps) if stamps else None
+        except (OSError, ValueError, TypeError):
+            return None
+
+    def _rmtree(self, path: str) -> None:
+        if self.url:
+            try:
+                self.fs.rm(path, recursive=True)
+            except FileNotFoundError:
+                pass
+        else:
+            shutil.rmtree(path, ignore_errors=True)
+
+    # ---------------------------------------------------------------- artifacts
+
     def exists(self, stage: str, key: str) -> bool:
+        if self.url:
+            return self.fs.isfile(self._fspath(stage, key, "zarr.json"))
         return (self.path(stage, key) / "zarr.json").is_file()
 
-    def write(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> Path:
-        """Write to a dot-named temp group beside the final one, then rename it into place."""
+    def write(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> Path | str:
+        """Write to a dot-named temp group beside the final one, then rename (or move) it into place."""
+        if self.url:
+            return self._write_remote(stage, key, output, attrs)
         final = self.path(stage, key)
         final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = final.parent / f".tmp-{key}-{uuid.uuid4().hex}"
+        tmp = final.parent / f"{TMP_PREFIX}{key}-{uuid.uuid4().hex}"
         try:
-            group = zarr.open_group(store=str(tmp), mode="w", zarr_format=3)
-            checksums = {}
-            for name in sorted(output.arrays):
-                array = np.asarray(output.arrays[name])
-                parent = group
-                *folders, leaf = name.split("/")
-                for folder in folders:
-                    parent = parent.require_group(folder)
-                chunks = tuple(max(1, s) for s in array.shape) if array.ndim else ()
-                parent.create_array(leaf, shape=array.shape, dtype=array.dtype, chunks=chunks or None,
-                                    fill_value=None)[...] = array
-                checksums[name] = array_checksum(array)
-            all_attrs = dict(attrs)
-            all_attrs.update(output.attrs)
-            all_attrs["store_format"] = STORE_FORMAT
-            all_attrs["checksums"] = checksums
-            # Attributes are plain JSON: round-trip now so a non-serialisable value fails before the rename.
-            group.attrs.update(json.loads(json.dumps(all_attrs, allow_nan=False)))
+            _write_group(str(tmp), output, attrs)
             try:
                 os.rename(tmp, final)
             except OSError:
@@ -85,30 +230,123 @@ class Store:
             raise
         return final
 
-    def open(self, stage: str, key: str) -> ArtifactView:
+    def _write_remote(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> str:
+        tmp = self._fspath(stage, f"{TMP_PREFIX}{key}-{uuid.uuid4().hex}")
+        final = self._fspath(stage, key)
+        try:
+            with tempfile.TemporaryDirectory(prefix="reachfcn-artifact-") as local:
+                _write_group(local, output, attrs)
+                files = sorted(os.path.relpath(os.path.join(d, f), local)
+                               for d, _, names in os.walk(local) for f in names)
+                for rel in files:
+                    self._put(os.path.join(local, rel), f"{tmp}/{rel.replace(os.sep, '/')}")
+            if self.exists(stage, key):
+                self._rmtree(tmp)  # another run finished it first: same bytes by construction
+                return self.path(stage, key)
+            # The group's own zarr.json last: until it is there the artifact does not exist.
+            ordered = [rel for rel in files if rel != "zarr.json"] + ["zarr.json"]
+            for rel in ordered:
+                rel = rel.replace(os.sep, "/")
+                if self._local_fs:
+                    self.fs.makedirs(os.path.dirname(f"{final}/{rel}"), exist_ok=True)
+                self.fs.mv(f"{tmp}/{rel}", f"{final}/{rel}")
+            self._rmtree(tmp)
+        except BaseException:
+            self._rmtree(tmp)
+            raise
+        return self.path(stage, key)
+
+    def _put(self, local: str, remote: str) -> None:
+        if self._local_fs:
+            self.fs.makedirs(os.path.dirname(remote), exist_ok=True)
+        self.fs.put_file(local, remote)
+
+    def _group(self, stage: str, key: str):
+        if self.url:
+            from zarr.storage import FsspecStore
+
+            store = FsspecStore.from_url(self.path(stage, key), storage_options=self.storage_options or None,
+                                         read_only=True)
+            return zarr.open_group(store=store, mode="r", zarr_format=3)
+        return zarr.open_group(store=str(self.path(stage, key)), mode="r", zarr_format=3)
+
+    def open(self, stage: str, key: str, check: bool = True) -> ArtifactView:
+        """Read access. Every array is checked against its recorded checksum when it is loaded (check=True):
+        a task never computes from altered bytes (CorruptArtifact names the artifact and the array)."""
         path = self.path(stage, key)
         if not self.exists(stage, key):
             raise StoreError(f"artifact {stage}/{key} is not in the store {self.root}")
-        group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
-        attrs = dict(group.attrs)
+        try:
+            group = self._group(stage, key)
+            attrs = dict(group.attrs)
+        except Exception as err:
+            raise CorruptArtifact(f"artifact {path} is unreadable ({type(err).__name__}: {err})") from err
         if attrs.get("store_format") != STORE_FORMAT:
             raise StoreError(f"artifact {path} was written with store format {attrs.get('store_format')!r}; "
                              f"this version reads format {STORE_FORMAT}: use a new store.root or delete it")
-        names = sorted(attrs.get("checksums", {}))
+        checksums = attrs.get("checksums")
+        if not isinstance(checksums, dict):
+            raise CorruptArtifact(f"artifact {path} has no checksums attribute")
+        names = sorted(checksums)
 
         def load(name: str) -> np.ndarray:
-            return np.asarray(group[name][...])
+            try:
+                array = np.asarray(group[name][...])
+            except Exception as err:  # zarr/codec errors on bad bytes take many types
+                raise CorruptArtifact(f"artifact {path}: array {name!r} is unreadable "
+                                      f"({type(err).__name__}: {err})") from err
+            if check and array_checksum(array) != checksums[name]:
+                raise CorruptArtifact(f"artifact {path}: array {name!r} does not match its recorded checksum "
+                                      "(altered or truncated)")
+            return array
 
         return ArtifactView(stage, key, attrs, load, names)
 
     def verify(self, stage: str, key: str) -> list[str]:
         """Names of the arrays whose bytes no longer match their recorded checksum."""
-        view = self.open(stage, key)
+        view = self.open(stage, key, check=False)
         bad = []
         for name, expected in view.attrs["checksums"].items():
             try:
                 if array_checksum(view[name]) != expected:
                     bad.append(name)
-            except Exception:  # unreadable chunk: as bad as an altered one
+            except CorruptArtifact:  # unreadable chunk or missing node: as bad as an altered one
                 bad.append(name)
         return bad
+
+    def problems(self, stage: str, key: str, full: bool) -> list[str]:
+        """What is wrong with an existing artifact ([] when sound). Always reads its metadata (cheap: one
+        small JSON); `full` also re-hashes every array. An incompatible store format raises StoreError:
+        that artifact is not corrupt, it belongs to another version."""
+        try:
+            view = self.open(stage, key, check=False)
+        except CorruptArtifact as err:
+            return [str(err)]
+        found = []
+        if view.attrs.get("stage") not in (None, stage) or view.attrs.get("key") not in (None, key):
+            found.append(f"attrs name {view.attrs.get('stage')}/{view.attrs.get('key')}, not {stage}/{key}")
+        if full:
+            found += [f"array {name!r} does not match its checksum" for name in self.verify(stage, key)]
+        return found
+
+    def quarantine(self, stage: str, key: str) -> Path | str | None:
+        """Move a corrupt artifact aside to a dot-named sibling (no longer an artifact, kept for inspection);
+        None when it was already gone (another run moved it)."""
+        target = f"{CORRUPT_PREFIX}{key}-{uuid.uuid4().hex}"
+        if self.url:
+            final = self._fspath(stage, key)
+            try:
+                self.fs.rm_file(f"{final}/zarr.json")  # first: the artifact stops existing at once
+            except FileNotFoundError:
+                return None
+            try:
+                self.fs.mv(final, self._fspath(stage, target), recursive=True)
+            except FileNotFoundError:
+                pass
+            return self.fs.unstrip_protocol(self._fspath(stage, target))
+        final = self.path(stage, key)
+        try:
+            os.rename(final, final.parent / target)
+        except FileNotFoundError:
+            return None
+        return final.parent / target

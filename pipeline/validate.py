@@ -1,6 +1,8 @@
 """Checks on the resolved config that must fail before any task runs, each naming its key and value."""
 from __future__ import annotations
 
+import os
+
 from pipeline.stage import select
 
 
@@ -20,13 +22,15 @@ def validate_config(config: dict) -> None:
     for path in ("scene.n_objects", "scene.n_train", "scene.n_test", "camera.width", "camera.height",
                  "train.max_epochs", "train.batch_size"):
         _positive_int(config, path)
+    _positive_int(config, "scene.n_val", allow_zero=True)
     proposals = select(config, "grasps.max_proposals")
     if proposals is not None:
         _positive_int(config, "grasps.max_proposals")
     device = select(config, "device")
     if device not in ("cpu", "cuda") and not str(device).startswith("cuda:"):
         raise ConfigError(f"device={device!r}: must be 'cpu' or 'cuda'")
-    if str(device).startswith("cuda"):
+    remote = select(config, "executor").get("name") == "distributed" and select(config, "executor").get("address")
+    if str(device).startswith("cuda") and not remote:  # on a cluster the workers hold the GPUs
         import torch
 
         if not torch.cuda.is_available():
@@ -40,3 +44,103 @@ def validate_config(config: dict) -> None:
         value = select(config, path)
         if not (isinstance(value, (int, float)) and 0 < value < 180):
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
+    _validate_store(config)
+    _validate_executor(config)
+    _validate_robot(config)
+
+
+def _validate_store(config: dict) -> None:
+    store = select(config, "store")
+    root = store.get("root")
+    if not isinstance(root, str) or not root:
+        raise ConfigError(f"store.root={root!r}: must be a folder or an fsspec URL")
+    if "://" in root:
+        import fsspec
+
+        protocol = root.split("://", 1)[0]
+        try:
+            fsspec.get_filesystem_class(protocol)
+        except (ValueError, ImportError) as err:
+            raise ConfigError(f"store.root={root!r}: fsspec cannot open {protocol}:// URLs here ({err})") from err
+        kind = select(config, "executor").get("name")
+        if protocol == "memory" and kind in ("processes", "distributed"):
+            raise ConfigError(f"store.root={root!r}: a memory:// store lives in one process; executor={kind} runs "
+                              "tasks in others (use executor=threads or sync, or a shared folder / URL)")
+    if not isinstance(store.get("verify", True), bool):
+        raise ConfigError(f"store.verify={store.get('verify')!r}: must be true or false")
+    options = store.get("storage_options") or {}
+    if not isinstance(options, dict):
+        raise ConfigError(f"store.storage_options={options!r}: must be a mapping")
+    age = store.get("clean_tmp_after_s", 3600)
+    if age is not None and not (isinstance(age, (int, float)) and not isinstance(age, bool) and age >= 0):
+        raise ConfigError(f"store.clean_tmp_after_s={age!r}: must be a non-negative number of seconds or null")
+
+
+def _validate_executor(config: dict) -> None:
+    executor = select(config, "executor")
+    kind = executor.get("name")
+    if kind not in ("threads", "processes", "sync", "distributed"):
+        raise ConfigError(f"executor.name={kind!r}: must be one of threads, processes, sync, distributed")
+    for name in ("n_workers", "threads_per_worker"):
+        if name in executor and executor[name] is not None:
+            _positive_int(config, f"executor.{name}")
+    if kind != "distributed":
+        return
+    for name in ("task_threads", "train_threads"):
+        if executor.get(name) is not None:
+            _positive_int(config, f"executor.{name}")
+    address = executor.get("address")
+    if address is not None and not (isinstance(address, str) and "://" in address and address.split("://", 1)[1]):
+        raise ConfigError(f"executor.address={address!r}: must be a scheduler address such as tcp://host:8786, "
+                          "or null to start a LocalCluster")
+    for name in ("train_resources", "worker_resources"):
+        resources = executor.get(name)
+        if resources is None:
+            continue
+        if not isinstance(resources, dict) or not resources or not all(
+                isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
+                for k, v in resources.items()):
+            raise ConfigError(f"executor.{name}={resources!r}: must be a mapping of resource name to a positive "
+                              "amount, e.g. {GPU: 1}")
+    device = executor.get("train_device")
+    if device is not None:
+        if device not in ("cpu", "cuda") and not str(device).startswith("cuda:"):
+            raise ConfigError(f"executor.train_device={device!r}: must be 'cpu', 'cuda' or null")
+        if str(device).startswith("cuda") and not address:
+            import torch
+
+            if not torch.cuda.is_available():
+                raise ConfigError(f"executor.train_device={device!r}: no CUDA device is available here")
+    timeout = executor.get("connect_timeout_s", 30)
+    if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and timeout > 0):
+        raise ConfigError(f"executor.connect_timeout_s={timeout!r}: must be a positive number of seconds")
+
+
+def _validate_robot(config: dict) -> None:
+    """The URDF and its collision meshes exist and load (before any task runs, not in the scene stage)."""
+    import numpy as np
+    import trimesh
+
+    from components.robot.model import RobotSpec, resolve_urdf_path
+
+    robot = select(config, "robot")
+    urdf = robot.get("urdf")
+    path = resolve_urdf_path(str(urdf))
+    if not os.path.isfile(path):
+        raise ConfigError(f"robot.urdf={urdf!r}: URDF file not found ({path})")
+    try:
+        spec = RobotSpec.from_config(robot)
+    except Exception as err:  # a malformed URDF, unknown joints, q_start outside the limits...
+        raise ConfigError(f"robot.urdf={urdf!r}: {type(err).__name__}: {err}") from err
+    for link, parts in spec.urdf_info.collisions.items():
+        for filename, _, _ in parts:
+            culprit = f"robot.urdf={urdf!r}: collision mesh of link {link!r} ({filename})"
+            if not os.path.isfile(filename):
+                raise ConfigError(f"{culprit} is missing")
+            try:
+                mesh = trimesh.load(filename, force="mesh", process=False)
+                vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+            except Exception as err:
+                raise ConfigError(f"{culprit} is unreadable: {type(err).__name__}: {err}") from err
+            if len(faces) == 0 or not np.isfinite(vertices).all() or (faces >= len(vertices)).any():
+                raise ConfigError(f"{culprit} is corrupt: {len(vertices)} vertices, {len(faces)} faces")

@@ -3,7 +3,7 @@
 defaults:
   - override /corpus: mugs_bowls
   - override /environment: tabletop
-name: tabletop_mugs
+name: tabletop_mugs_blind
 scene:
   n_objects: 3
 model:

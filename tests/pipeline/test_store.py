@@ -62,3 +62,173 @@ def test_incompatible_format_is_refused(tmp_path):
     group.attrs["store_format"] = 999
     with pytest.raises(StoreError, match="store format 999"):
         store.open("scene", "k4")
+
+
+# ---------------------------------------------------------------- fsspec URLs, verification, housekeeping
+
+import json  # noqa: E402
+import time  # noqa: E402
+import uuid  # noqa: E402
+
+from pipeline.store import MARKER, CorruptArtifact  # noqa: E402
+
+
+def _files(root) -> dict[str, bytes]:
+    out = {}
+    for folder, dirs, names in os.walk(root):
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        for name in names:
+            if not name.startswith("."):
+                path = os.path.join(folder, name)
+                out[os.path.relpath(path, root)] = open(path, "rb").read()
+    return out
+
+
+@pytest.fixture
+def memory_root():
+    root = f"memory://reachfcn-{uuid.uuid4().hex}"
+    yield root
+    import fsspec
+
+    fs = fsspec.filesystem("memory")
+    if fs.exists(root[len("memory://"):]):
+        fs.rm(root[len("memory://"):], recursive=True)
+
+
+def test_memory_url_round_trip(memory_root):
+    store = Store(memory_root)
+    store.prepare()
+    assert store.url and str(store.root).startswith("memory://")
+    path = store.write("scene", "k1", _output(), {"stage": "scene", "key": "k1", "params": {}, "inputs": {}})
+    assert path == store.path("scene", "k1") and str(path).endswith("/scene/k1")
+    assert store.exists("scene", "k1")
+    view = store.open("scene", "k1")
+    np.testing.assert_array_equal(view["a"], np.arange(6, dtype=np.float32).reshape(2, 3))
+    assert view.attrs["extra"] == [1, 2]
+    assert store.verify("scene", "k1") == [] and store.problems("scene", "k1", full=True) == []
+    # Nothing but the artifact and the format marker: the temp prefix is gone.
+    names = store.fs.find(store._base)
+    assert all("/scene/k1/" in n or n.endswith(MARKER) for n in names), names
+
+
+def test_file_url_writes_the_same_bytes_as_a_plain_path(tmp_path):
+    local, url = Store(tmp_path / "plain"), Store(f"file://{tmp_path / 'url'}")
+    for store in (local, url):
+        store.prepare()
+        store.write("scene", "k1", _output(), {"stage": "scene", "key": "k1"})
+    assert url.path("scene", "k1") == f"file://{tmp_path / 'url'}/scene/k1"
+    assert _files(tmp_path / "plain") == _files(tmp_path / "url") != {}
+    assert url.verify("scene", "k1") == []
+
+
+def test_url_store_second_writer_discards_its_copy(memory_root):
+    first, second = Store(memory_root), Store(memory_root)
+    first.prepare()
+    first.write("scene", "k1", _output(), {})
+    second.write("scene", "k1", _output(), {})
+    assert not [n for n in first.fs.find(first._base) if "/." in n and not n.endswith(MARKER)]
+    assert first.verify("scene", "k1") == []
+
+
+def test_url_store_partial_move_is_not_an_artifact(memory_root):
+    """An object-store move that died before the group's zarr.json arrived leaves no artifact; the next
+    write completes it (same key, same bytes)."""
+    store = Store(memory_root)
+    store.prepare()
+    store.write("scene", "k1", _output(), {})
+    store.fs.rm_file(store._fspath("scene", "k1", "zarr.json"))
+    assert not store.exists("scene", "k1")
+    store.write("scene", "k1", _output(), {})
+    assert store.exists("scene", "k1") and store.verify("scene", "k1") == []
+
+
+@pytest.mark.parametrize("kind", ["local", "memory"])
+def test_corrupt_artifact_is_reported_and_quarantined(tmp_path, memory_root, kind):
+    store = Store(tmp_path / "s" if kind == "local" else memory_root)
+    store.prepare()
+    store.write("scene", "k1", _output(), {"stage": "scene", "key": "k1"})
+    if kind == "local":
+        zarr.open_group(str(store.path("scene", "k1")), mode="r+")["a"][0, 0] = 42.0
+    else:
+        from zarr.storage import FsspecStore
+
+        zarr.open_group(store=FsspecStore.from_url(store.path("scene", "k1")), mode="r+")["a"][0, 0] = 42.0
+    assert store.problems("scene", "k1", full=False) == []  # metadata alone looks fine
+    assert store.problems("scene", "k1", full=True) == ["array 'a' does not match its checksum"]
+    with pytest.raises(CorruptArtifact, match="array 'a' does not match its recorded checksum"):
+        store.open("scene", "k1")["a"]
+    moved = store.quarantine("scene", "k1")
+    assert ".corrupt-k1-" in str(moved) and not store.exists("scene", "k1")
+    assert store.quarantine("scene", "k1") is None  # already gone: another run moved it
+
+
+def test_truncated_metadata_is_a_problem_not_a_crash(tmp_path):
+    store = Store(tmp_path / "s")
+    store.prepare()
+    path = store.write("scene", "k1", _output(), {})
+    meta = path / "zarr.json"
+    meta.write_bytes(meta.read_bytes()[:40])
+    [problem] = store.problems("scene", "k1", full=True)
+    assert "is unreadable" in problem and str(path) in problem
+
+
+def test_foreign_format_is_not_corruption(tmp_path):
+    store = Store(tmp_path / "s")
+    store.prepare()
+    path = store.write("scene", "k1", _output(), {})
+    zarr.open_group(str(path), mode="r+").attrs["store_format"] = 999
+    with pytest.raises(StoreError, match="store format 999"):
+        store.problems("scene", "k1", full=True)
+
+
+def test_format_marker_is_written_then_checked(tmp_path):
+    store = Store(tmp_path / "s")
+    store.prepare()
+    assert json.loads((tmp_path / "s" / MARKER).read_text()) == {"store_format": 1}
+    (tmp_path / "s" / MARKER).write_text(json.dumps({"store_format": 0}))
+    with pytest.raises(StoreError, match="holds a store of format 0"):
+        Store(tmp_path / "s").prepare()
+
+
+def test_object_arrays_are_refused(tmp_path):
+    store = Store(tmp_path / "s")
+    store.prepare()
+    with pytest.raises(TypeError, match="no pickle"):
+        store.write("scene", "k1", StageOutput({"a": np.array([{"x": 1}], dtype=object)}), {})
+    assert not store.exists("scene", "k1") and os.listdir(tmp_path / "s" / "scene") == []
+
+
+def test_stale_temp_folders_are_cleaned_fresh_ones_kept(tmp_path):
+    store = Store(tmp_path / "s")
+    store.prepare()
+    old, fresh = tmp_path / "s" / "scene" / ".tmp-k1-old", tmp_path / "s" / "scene" / ".tmp-k2-new"
+    for folder in (old, fresh):
+        folder.mkdir(parents=True)
+        (folder / "zarr.json").write_text("{}")
+    past = time.time() - 7200
+    for path in (old / "zarr.json", old):
+        os.utime(path, (past, past))
+    assert store.clean_tmp(3600) == [str(old)]
+    assert not old.exists() and fresh.exists()
+    Store(tmp_path / "s").prepare(clean_tmp_after_s=0)  # prepare cleans too (here: everything stale)
+    assert not fresh.exists()
+
+
+def test_pipeline_runs_into_a_memory_store(memory_root, tmp_path):
+    """The whole smoke DAG in-process (threads) into memory://: every artifact verifies."""
+    import pipeline.stages  # noqa: F401
+    from pipeline.__main__ import run
+    from tests.conftest import compose_config
+
+    config = compose_config(["+experiment=smoke", "scene.n_train=1", "scene.n_test=1", "progress=false"],
+                            store_root=memory_root)
+    manifest = run(config, tmp_path / "run")
+    store = Store(memory_root)
+    assert manifest["store"] == str(store.root)
+    assert {t["status"] for t in manifest["tasks"]} == {"computed"}
+    for task in manifest["tasks"]:
+        assert task["path"] == store.path(task["stage"], task["key"])
+        assert store.verify(task["stage"], task["key"]) == []
+    again = run(config, tmp_path / "run2")
+    assert {t["status"] for t in again["tasks"]} == {"cached"}
+    assert again["metrics"] == manifest["metrics"]
