@@ -9,7 +9,7 @@ defaults:
   - render: pybullet
   - noise: none
   - planner: snap
-  - collision: exact
+  - collision: fast
   - model: vgg16_fcn
   - scale: cpu
   - executor: threads

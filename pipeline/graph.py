@@ -70,21 +70,36 @@ def scene_slots(config: dict) -> list[SceneSlot]:
     return slots
 
 
+def per_scene_order(stages: list[Stage]) -> list[Stage]:
+    """Per-scene stages in registration order, except that a stage comes after every stage it may read
+    (declared or optional inputs): a stable topological order. Without optional inputs naming later
+    stages this is the registration order itself."""
+    names = {s.name for s in stages}
+    order, placed, pending = [], set(), list(stages)
+    while pending:
+        ready = [s for s in pending if (set(s.inputs) | {n for n, _ in s.optional_inputs}) & names <= placed]
+        stage = ready[0] if ready else pending[0]  # none ready: a missing input, which build_tasks names
+        order.append(stage)
+        placed.add(stage.name)
+        pending.remove(stage)
+    return order
+
+
 def build_tasks(config: dict) -> list[Task]:
     """Tasks in a topological order (inputs before the tasks that read them)."""
-    per_scene = [s for s in STAGES.values() if s.per_scene]
+    per_scene = per_scene_order([s for s in STAGES.values() if s.per_scene])
     aggregates = [s for s in STAGES.values() if not s.per_scene]
     tasks: list[Task] = []
     by_scene: dict[tuple[str, str, int], Task] = {}
     slots = scene_slots(config)
     for slot in slots:
         slot_config = {**config, "environment": slot.environment}
-        for stage in per_scene:  # registration order is a topological order
+        for stage in per_scene:  # a topological order (registration order unless optional inputs say otherwise)
             params = stage_params(stage, slot_config)
             if not stage.inputs:  # a root stage: the scene's identity is part of its params
                 params = {**params, "split": slot.split, "index": slot.index}
             inputs = {}
-            for name in stage.inputs:
+            for name in stage.active_inputs(params):
                 if (name, slot.split, slot.position) not in by_scene:
                     raise ValueError(f"stage {stage.name!r} reads {name!r}, which is not registered before it")
                 dep = by_scene[(name, slot.split, slot.position)]

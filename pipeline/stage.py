@@ -45,6 +45,13 @@ class Stage:
     inputs: tuple[str, ...]  # names of the input artifacts (the graph binds them to keys)
     fn: Callable[[dict, dict[str, ArtifactView], "RunContext"], StageOutput]
     per_scene: bool = True
+    # (input name, predicate on the stage's params): inputs present only where the predicate holds, so
+    # that e.g. one planner can read an artifact the others do not depend on (per-scene stages only).
+    optional_inputs: tuple[tuple[str, Callable[[dict], bool]], ...] = ()
+
+    def active_inputs(self, params: dict) -> tuple[str, ...]:
+        """The inputs of a task with these params: the declared ones, then the optional ones that apply."""
+        return self.inputs + tuple(name for name, applies in self.optional_inputs if applies(params))
 
 
 @dataclass(frozen=True)
@@ -59,16 +66,23 @@ class RunContext:
 STAGES: dict[str, Stage] = {}
 
 
-def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True):
+def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True,
+             optional_inputs: dict[str, Callable[[dict], bool]] | None = None):
     """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
 
     Per-scene stages name other per-scene stages as inputs. Aggregate stages (per_scene=False) name
-    `"<stage>@<split>"` for every artifact of a per-scene stage in one split, or another aggregate stage."""
+    `"<stage>@<split>"` for every artifact of a per-scene stage in one split, or another aggregate stage.
+    `optional_inputs` {name: predicate(params) -> bool} (per-scene stages): an input that a task has only
+    where the predicate holds for its params; it then enters the task's key like any input, and it may
+    name a stage registered later (tasks are ordered by their dependencies)."""
 
     def wrap(fn):
         if name in STAGES:
             raise ValueError(f"stage {name!r} registered twice")
-        STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene)
+        if optional_inputs and not per_scene:
+            raise ValueError(f"stage {name!r}: optional inputs are for per-scene stages")
+        STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene,
+                             tuple((optional_inputs or {}).items()))
         return fn
 
     return wrap

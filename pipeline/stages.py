@@ -3,7 +3,9 @@
 The engine knows nothing of robots; the components know nothing of Dask or Zarr; this file is the seam."""
 from __future__ import annotations
 
+import threading
 import time
+from collections import OrderedDict
 
 import numpy as np
 
@@ -47,11 +49,39 @@ def robot_model(scene: ArtifactView, device: str = "cpu"):
     return RobotModel(RobotSpec.from_config(scene.attrs["robot"]), device=device)
 
 
-def collision_checker(scene: ArtifactView, device: str = "cpu"):
+def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict | None = None):
+    """The checker `collision` names: exact (FCL on the meshes) or fast (spheres + distance field in front
+    of the exact one; identical results). The last few are kept per process: prune and plan_check of
+    one scene share one (its distance field and sphere fit are the expensive part)."""
     from components.collision import RobotCollisionChecker
+    from components.collision.fast import FastCollisionChecker, FastParams
+    from pipeline.keys import canonical_json
 
+    collision = collision or {"name": "exact"}
+    name = collision.get("name", "exact")
+    if name not in ("exact", "fast"):
+        raise ValueError(f"collision={name!r} is not one of exact, fast")
+    cache_key = (scene.key, str(device), canonical_json(collision))
+    with _CHECKER_LOCK:
+        if cache_key in _CHECKERS:
+            _CHECKERS.move_to_end(cache_key)
+            return _CHECKERS[cache_key]
     geometry = scene_geometry(scene)
-    return RobotCollisionChecker(robot_model(scene, device), [geometry.obstacle_mesh()] + geometry.object_meshes_world())
+    meshes = [geometry.obstacle_mesh()] + geometry.object_meshes_world()
+    model = robot_model(scene, device)
+    if name == "exact":
+        checker = RobotCollisionChecker(model, meshes)
+    else:
+        checker = FastCollisionChecker(model, meshes, FastParams.from_dict(collision))
+    with _CHECKER_LOCK:
+        _CHECKERS[cache_key] = checker
+        while len(_CHECKERS) > 4:
+            _CHECKERS.popitem(last=False)
+    return checker
+
+
+_CHECKERS: "OrderedDict[tuple, object]" = OrderedDict()
+_CHECKER_LOCK = threading.Lock()
 
 
 # ---------------------------------------------------------------- per-scene stages (registration order = DAG order)
@@ -97,7 +127,7 @@ def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"n_proposals": int(proposals.uv.shape[0])})
 
 
-@register("ik", "1", reads=("ik",), inputs=("scene", "grasps"))
+@register("ik", "2", reads=("ik",), inputs=("scene", "grasps"))
 def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.robot.ik import IKParams, solve_ik
 
@@ -112,34 +142,76 @@ def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                         "rotation_tolerance": ik_params.rotation_tolerance})
 
 
-@register("prune", "1", reads=("collision",), inputs=("scene", "grasps"))
+@register("prune", "2", reads=("collision",), inputs=("scene", "grasps"))
 def prune_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.planning import prune_gripper
 
-    checker = collision_checker(inputs["scene"])
+    checker = collision_checker(inputs["scene"], ctx.device, params["collision"])
     in_collision = prune_gripper(checker, inputs["grasps"]["pose"])
     return StageOutput({"gripper_in_collision": in_collision.astype(bool)},
                        {"n_pruned": int(in_collision.sum()), "collision": params["collision"]["name"]})
 
 
-@register("plan_check", "1", reads=("planner", "collision"), inputs=("scene", "ik", "prune"))
-def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
-    from components.planning import SnapParams, snap_plan_check
+def _planner_reads_depth(params: dict) -> bool:
+    return params["planner"]["name"] == "depth_snap"
 
-    planner = params["planner"]
-    if planner["name"] != "snap":
-        raise ValueError(f"planner={planner['name']!r} is not available (snap is)")
-    checker = collision_checker(inputs["scene"])
-    snap = SnapParams.from_dict({k: v for k, v in planner.items() if k != "name"})
-    q_start = np.asarray(inputs["scene"].attrs["robot"]["q_start"], dtype=np.float32)
-    result = snap_plan_check(checker, q_start, inputs["ik"]["q"], inputs["ik"]["ok"],
-                             inputs["prune"]["gripper_in_collision"], snap)
-    return StageOutput({"reachable": result.reachable.astype(bool), "reason": result.reason.astype(np.uint8),
-                        "first_collision": result.first_collision.astype(np.int32),
-                        "n_waypoints": result.n_waypoints.astype(np.int32)},
-                       {"planner": planner["name"], "max_joint_step": float(snap.max_joint_step),
-                        "collision": params["collision"]["name"],
-                        "reason_counts": {str(r): int((result.reason == r).sum()) for r in range(4)}})
+
+@register("plan_check", "2", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
+          optional_inputs={"prune": lambda p: not _planner_reads_depth(p), "render": _planner_reads_depth})
+def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    """The label, by the planner `planner.name` names (components/planning); depth_snap has the render
+    as an input instead of prune and reads only its depth, the scene's camera and robot, and ik."""
+    from components.planning import (PLANNERS, DepthSnapParams, SnapParams, candidate_solutions, depth_snap_plan_check,
+                                     ik_any_free_plan_check, label_noise, snap_multi_plan_check, snap_plan_check)
+
+    planner = dict(params["planner"])
+    name = planner.pop("name")
+    if name not in PLANNERS:
+        raise ValueError(f"planner={name!r} is not one of {', '.join(PLANNERS)}")
+    scene, ik = inputs["scene"], inputs["ik"]
+    q_start = np.asarray(scene.attrs["robot"]["q_start"], dtype=np.float32)
+    arrays, attrs = {}, {"planner": name}
+    if name == "depth_snap":
+        depth_params = DepthSnapParams.from_dict(planner)
+        result = depth_snap_plan_check(robot_model(scene, ctx.device), inputs["render"]["depth"], scene_camera(scene),
+                                       q_start, ik["q"], ik["ok"], depth_params)
+        attrs.update(max_joint_step=float(depth_params.max_joint_step), thickness=float(depth_params.thickness),
+                     voxel=float(depth_params.voxel))
+    else:
+        checker = collision_checker(scene, ctx.device, params["collision"])
+        pruned = inputs["prune"]["gripper_in_collision"]
+        attrs["collision"] = params["collision"]["name"]
+        if name == "snap":
+            snap = SnapParams.from_dict(planner)
+            result = snap_plan_check(checker, q_start, ik["q"], ik["ok"], pruned, snap)
+            attrs["max_joint_step"] = float(snap.max_joint_step)
+        else:
+            from components.robot.ik import IKParams, solve_ik_multi
+
+            k = int(planner.pop("k", 8))
+            ik_params = IKParams.from_dict({**params["ik"], "seed": derive_seed("ik_multi", inputs["grasps"].key) % (2**31)})
+            multi = solve_ik_multi(checker.model, inputs["grasps"]["pose"], k, ik_params)
+            q_cands, ok_cands = candidate_solutions(ik["q"], ik["ok"], multi.q, multi.ok)
+            if name == "ik_any_free":
+                planner.pop("max_joint_step", None)  # no path: the goal configuration alone
+                if planner:
+                    raise ValueError(f"ik_any_free params: unknown keys {sorted(planner)}")
+                result = ik_any_free_plan_check(checker, q_cands, ok_cands, pruned)
+                attrs["waypoints"] = 1
+            else:
+                snap = SnapParams.from_dict(planner)
+                result = snap_multi_plan_check(checker, q_start, q_cands, ok_cands, pruned, snap)
+                attrs["max_joint_step"] = float(snap.max_joint_step)
+            arrays.update(solution=result.solution.astype(np.int16), q=result.q.astype(np.float32))
+            attrs.update(k=k, n_candidates=int(ok_cands.sum()), ik_multi_seconds=float(multi.seconds))
+    positions = np.asarray(inputs["grasps"]["pose"])[:, :3, 3]
+    attrs.update(label_noise=label_noise(positions, result.reachable, k=8), label_noise_k=8,
+                 label_noise_space="tcp_position",
+                 reason_counts={str(r): int((result.reason == r).sum()) for r in range(4)},
+                 label_seconds=float(result.seconds))
+    arrays.update(reachable=result.reachable.astype(bool), reason=result.reason.astype(np.uint8),
+                  first_collision=result.first_collision.astype(np.int32), n_waypoints=result.n_waypoints.astype(np.int32))
+    return StageOutput(arrays, attrs)
 
 
 @register("render", "2", reads=("render", "noise"), inputs=("scene",))

@@ -133,11 +133,16 @@ class RobotCollisionChecker:
         return inside.reshape(points.shape[:2]).any(axis=1)
 
     def _first_collisions(self, poses: np.ndarray, link_ids: list[int], group: np.ndarray, first: np.ndarray,
-                          offset: np.ndarray, check_self: bool, inside: np.ndarray | None) -> None:
+                          offset: np.ndarray, check_self: bool, inside: np.ndarray | None,
+                          allowed_links: np.ndarray | None = None, allowed_pairs: np.ndarray | None = None,
+                          row_ids: np.ndarray | None = None) -> None:
         """Narrow phase over configurations in order, filling first[g] (index within group g) in place.
 
         poses [N, L', 4, 4] for links link_ids; group [N] non-decreasing group ids; offset [n_groups] the
         global index of each group's first configuration; inside [N] bool: already known in collision.
+        A broad phase in front of this one (collision=fast) passes allowed_links [N, L'] and
+        allowed_pairs [N, P] (False: proven free, no FCL call) and row_ids [N], the global index of each
+        row (default: its position), so that the rows may be a subset of the configurations.
         """
         import time
 
@@ -153,6 +158,10 @@ class RobotCollisionChecker:
         if pairs:
             pa, pb = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
             columns.append(aabbs_overlap(lo[:, pa], hi[:, pa], lo[:, pb], hi[:, pb]))  # [N, P]
+        if allowed_links is not None:
+            columns[0] &= np.repeat(allowed_links, n_env, axis=1)
+        if pairs and allowed_pairs is not None:
+            columns[1] &= allowed_pairs
         columns.append((inside if inside is not None else np.zeros(n, dtype=bool))[:, None])
         candidates = np.concatenate(columns, axis=1)
         configs, kinds = np.nonzero(candidates)  # row-major: configurations ascending
@@ -164,12 +173,13 @@ class RobotCollisionChecker:
         rotations, translations = np.ascontiguousarray(poses[..., :3, :3]), np.ascontiguousarray(poses[..., :3, 3])
         Transform = fcl.Transform
         env_objects, request, calls = self.env_objects, self.request, 0
+        rows = row_ids if row_ids is not None else np.arange(n)
         for c, k in zip(configs.tolist(), kinds.tolist()):
             g = group[c]
             if first[g] >= 0:
                 continue  # this path already has its first collision
             if k == inside_column:
-                first[g] = c - offset[g]
+                first[g] = rows[c] - offset[g]
                 continue
             if k < n_env_columns:
                 a, env = divmod(k, n_env)
@@ -186,7 +196,7 @@ class RobotCollisionChecker:
                 hit = fcl.collide(objects[a], objects[b], request, fcl.CollisionResult()) > 0
             calls += 1
             if hit:
-                first[g] = c - offset[g]
+                first[g] = rows[c] - offset[g]
         t2 = time.perf_counter()
         self.stats.configurations += n
         self.stats.broad_phase_candidates += len(configs)
@@ -202,7 +212,7 @@ class RobotCollisionChecker:
         m = len(world_from_tcp)
         self.stats = CheckStats()
         result = np.zeros(m, dtype=bool)
-        finite = np.isfinite(world_from_tcp.reshape(m, -1)).all(axis=1)
+        finite = np.isfinite(world_from_tcp.reshape(m, 16)).all(axis=1)
         index = np.nonzero(finite)[0]
         if index.size == 0 or not self.env_objects:
             return result

@@ -49,6 +49,8 @@ class PlanCheckResult:
     n_waypoints: np.ndarray  # [m] int32 (0 where no path was checked)
     seconds: float = 0.0
     n_path_checked: int = 0
+    solution: np.ndarray | None = None  # [m] int16, multi-solution planners: the candidate used
+    q: np.ndarray | None = None  # [m, dof] float32, multi-solution planners: its configuration
 
     @property
     def grasps_per_second(self) -> float:

@@ -234,6 +234,13 @@ class RobotSpec:
         }
 
 
+def _homogeneous(rot: Tensor, trans: Tensor) -> Tensor:
+    """[B, 3, 3], [B, 3] -> [B, 4, 4]."""
+    bottom = torch.zeros(rot.shape[0], 1, 4, device=rot.device, dtype=rot.dtype)
+    bottom[:, 0, 3] = 1
+    return torch.cat([torch.cat([rot, trans[:, :, None]], dim=2), bottom], dim=1)
+
+
 class RobotModel:
     """Batched kinematics of one robot (torch, one device and dtype)."""
 
@@ -299,34 +306,166 @@ class RobotModel:
         self._tcp_pre_t = tensor(self._tcp_pre)  # [dof, 4, 4]
         self._tcp_axes_t = tensor(self._tcp_axes)  # [dof, 3]
         self._tcp_post_t = tensor(post)  # [4, 4]: last joint frame -> TCP
+        self._build_fast_chain()
+
+    def _build_fast_chain(self) -> None:
+        """The same chain in a form with few tensor ops per joint, plus every collision link's attachment.
+
+        Each arm joint's motion about (along) its unit axis a is rewritten as A Rz(q) A^T (A Tz(q) A^T) with
+        A e_z = a, and the A's are folded into the fixed transforms, so one joint costs a handful of column
+        operations (R @ Rz only mixes R's first two columns). A collision link hangs from the frame after
+        some arm joint (or the base) by a fixed transform: fixed joints, finger joints at finger_opening / 2
+        and any other non-arm joint at 0 (as fk_links holds them).
+        """
+        def align(axis):  # a rotation A with A e_z = axis
+            z = axis / np.linalg.norm(axis)
+            helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            x = np.cross(helper, z)
+            x /= np.linalg.norm(x)
+            out = np.eye(4)
+            out[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+            return out if not np.allclose(z, [0, 0, 1]) else np.eye(4)
+
+        def joint_motion(joint, value):
+            out = np.eye(4)
+            if joint.type == "fixed" or value == 0.0:
+                return out
+            axis = joint.axis / np.linalg.norm(joint.axis)
+            if joint.type == "prismatic":
+                out[:3, 3] = value * axis
+            elif joint.type in ("revolute", "continuous"):
+                k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+                out[:3, :3] = np.eye(3) + np.sin(value) * k + (1 - np.cos(value)) * (k @ k)
+            return out
+
+        held = {j: self.spec.finger_opening / 2 for j in self.spec.finger_joints}
+        previous_align = np.eye(4)
+        pre_folded, aligns = [], []
+        for i in range(self.dof):
+            joint = self.urdf.joints[self.spec.joint_names[i]]
+            a = align(joint.axis)
+            pre_folded.append(np.linalg.inv(previous_align) @ self._tcp_pre[i] @ a)
+            aligns.append(a)
+            previous_align = a
+        tensor = lambda v: torch.as_tensor(np.asarray(v), device=self.device, dtype=self.dtype)
+        pre = np.array(pre_folded)
+        self._fast_pre_r, self._fast_pre_t = tensor(pre[:, :3, :3]), tensor(pre[:, :3, 3])
+        post = np.linalg.inv(aligns[-1]) @ self._tcp_post_t.cpu().double().numpy() if self.dof else np.eye(4)
+        self._fast_post_r, self._fast_post_t = tensor(post[:3, :3]), tensor(post[:3, 3])
+        arm_child = {self.urdf.joints[j].child: i for i, j in enumerate(self.spec.joint_names)}
+        attach_joint, attach_offset = [], []
+        for link in self.collision_links:
+            offset, current = np.eye(4), link
+            while current != self.root_link and current not in arm_child:
+                joint = self.urdf.parent_joint(current)
+                if joint is None:
+                    break
+                offset = joint.parent_from_joint @ joint_motion(joint, held.get(joint.name, 0.0)) @ offset
+                current = joint.parent
+            k = arm_child.get(current, -1)  # -1: hangs from the base (root link)
+            attach_joint.append(k)
+            attach_offset.append((np.linalg.inv(aligns[k]) if k >= 0 else np.eye(4)) @ offset)
+        self._link_attach = np.array(attach_joint, dtype=np.int64)  # [L] arm joint index, -1 = base
+        offsets = np.array(attach_offset).reshape(-1, 4, 4)
+        self._link_offset_r, self._link_offset_t = tensor(offsets[:, :3, :3]), tensor(offsets[:, :3, 3])
+        self._base_r, self._base_t = self.world_from_base[:3, :3], self.world_from_base[:3, 3]
+
+    def _joint_frames(self, q: Tensor, jacobian_data: bool) -> tuple[list, list, list]:
+        """Folded frames after each arm joint's motion, as (R, t) with R stored columns-first ([3, B, 3]:
+        R[k] is the k-th column of every rotation, so products with fixed matrices are single GEMMs and
+        no op has to gather strided columns) and t [B, 3]; plus (axis, origin) [B, 3] per joint."""
+        batch = q.shape[0]
+        rot = self._base_r.T[:, None, :].expand(3, batch, 3).contiguous()
+        trans = self._base_t.expand(batch, 3)
+        sin, cos = torch.sin(q).T.contiguous()[:, :, None], torch.cos(q).T.contiguous()[:, :, None]  # [dof, B, 1]
+        frames, axes, origins = [], [], []
+        flat = (3, batch * 3)
+        for i in range(self.dof):
+            trans = trans + (self._fast_pre_t[i] @ rot.reshape(flat)).reshape(batch, 3)
+            rot = (self._fast_pre_r[i].T @ rot.reshape(flat)).reshape(3, batch, 3)
+            z = rot[2]
+            if jacobian_data:
+                axes.append(z)
+                origins.append(trans)
+            if self._tcp_prismatic[i]:
+                trans = trans + q[:, i : i + 1] * z
+            else:
+                x, y, c, s = rot[0], rot[1], cos[i], sin[i]
+                rot = torch.stack([c * x + s * y, c * y - s * x, z])
+            frames.append((rot, trans))
+        return frames, axes, origins
+
+    def tcp_frame_and_jacobian(self, q) -> tuple[Tensor, Tensor, Tensor]:
+        """(world R [B, 3, 3], world position [B, 3], geometric Jacobian [B, 6, dof]) of the TCP in one pass."""
+        q = self._as_q(q)
+        batch = q.shape[0]
+        frames, axes, origins = self._joint_frames(q, True)
+        rot, trans = frames[-1]
+        flat = (3, batch * 3)
+        tcp_t = trans + (self._fast_post_t @ rot.reshape(flat)).reshape(batch, 3)
+        tcp_r = (self._fast_post_r.T @ rot.reshape(flat)).reshape(3, batch, 3).permute(1, 2, 0)  # [B, 3, 3]
+        axes_t, origins_t = torch.stack(axes), torch.stack(origins)  # [dof, B, 3]
+        linear = torch.linalg.cross(axes_t, tcp_t[None] - origins_t, dim=-1)
+        if any(self._tcp_prismatic):
+            prismatic = torch.tensor(self._tcp_prismatic, device=self.device)[:, None, None]
+            linear = torch.where(prismatic, axes_t, linear)
+            axes_t = torch.where(prismatic, torch.zeros_like(axes_t), axes_t)
+        jac = torch.cat([linear, axes_t], dim=2).permute(1, 2, 0)  # [B, 6, dof]
+        return tcp_r, tcp_t, jac
 
     def tcp_pose_and_jacobian(self, q) -> tuple[Tensor, Tensor]:
         """world_from_tcp [B, 4, 4] and the TCP's world-frame geometric Jacobian [B, 6, dof] in one pass."""
-        q = self._as_q(q)  # [B, dof]
+        rot, trans, jac = self.tcp_frame_and_jacobian(q)
+        return _homogeneous(rot, trans), jac
+
+    def points_on_links(self, q, groups: list[tuple[int, Tensor]]) -> Tensor:
+        """World positions of link-fixed points: groups [(arm joint index or -1 for the base, points [S, 3]
+        in that joint's folded frame)] -> [B, sum S, 3] (the order of the groups). See attachment_points."""
+        q = self._as_q(q)
         batch = q.shape[0]
-        frame = self.world_from_base.expand(batch, 4, 4)
-        origins, axes = [], []
-        for i in range(self.dof):
-            frame = frame @ self._tcp_pre_t[i]  # joint frame before its motion
-            axis = self._tcp_axes_t[i]
-            axis_world = frame[:, :3, :3] @ axis  # [B, 3]
-            origins.append(frame[:, :3, 3])
-            axes.append(axis_world)
-            motion = torch.eye(4, device=self.device, dtype=self.dtype).repeat(batch, 1, 1)
-            if self._tcp_prismatic[i]:
-                motion[:, :3, 3] = q[:, i : i + 1] * axis
-            else:  # Rodrigues: R = I + sin K + (1 - cos) K^2
-                k = torch.zeros(3, 3, device=self.device, dtype=self.dtype)
-                k[0, 1], k[0, 2], k[1, 0], k[1, 2], k[2, 0], k[2, 1] = -axis[2], axis[1], axis[2], -axis[0], -axis[1], axis[0]
-                s, c = torch.sin(q[:, i])[:, None, None], torch.cos(q[:, i])[:, None, None]
-                motion[:, :3, :3] = torch.eye(3, device=self.device, dtype=self.dtype) + s * k + (1 - c) * (k @ k)
-            frame = frame @ motion
-        tcp = frame @ self._tcp_post_t
-        origins_t, axes_t = torch.stack(origins, 2), torch.stack(axes, 2)  # [B, 3, dof]
-        linear = torch.linalg.cross(axes_t, tcp[:, :3, 3:4] - origins_t, dim=1)
-        prismatic = torch.tensor(self._tcp_prismatic, device=self.device)
-        jac = torch.cat([torch.where(prismatic, axes_t, linear), torch.where(prismatic, torch.zeros_like(axes_t), axes_t)], dim=1)
-        return tcp, jac
+        frames, _, _ = self._joint_frames(q, False)
+        base = (self._base_r.T[:, None, :].expand(3, batch, 3), self._base_t.expand(batch, 3))
+        out = []
+        for joint, points in groups:
+            rot, trans = frames[joint] if joint >= 0 else base
+            # sum_k points[:, k] * column k: [S, 3] @ [3, B*3] -> [S, B, 3]
+            world = (points @ rot.reshape(3, batch * 3)).reshape(len(points), batch, 3) + trans[None]
+            out.append(world)
+        return torch.cat(out, 0).permute(1, 0, 2)
+
+    def attachment_points(self, link_points: dict[str, np.ndarray]) -> list[tuple[int, Tensor, list[str]]]:
+        """Points given in link frames {link: [S, 3]} -> groups for points_on_links, one per attach joint:
+        [(joint, points [S', 3] in the folded frame, the links of the rows in order)]."""
+        index = {link: i for i, link in enumerate(self.collision_links)}
+        by_joint: dict[int, list] = {}
+        for link, points in link_points.items():
+            i = index[link]
+            r = self._link_offset_r[i].cpu().double().numpy()
+            t = self._link_offset_t[i].cpu().double().numpy()
+            local = np.asarray(points, dtype=np.float64).reshape(-1, 3) @ r.T + t
+            by_joint.setdefault(int(self._link_attach[i]), []).append((link, local))
+        out = []
+        for joint in sorted(by_joint):
+            items = by_joint[joint]
+            points = np.concatenate([p for _, p in items])
+            names = [link for link, p in items for _ in range(len(p))]
+            out.append((joint, torch.as_tensor(points, device=self.device, dtype=self.dtype), names))
+        return out
+
+    def link_frames(self, q) -> tuple[Tensor, Tensor]:
+        """World rotations [B, L, 3, 3] and origins [B, L, 3] of every collision link (model.collision_links
+        order), from the folded chain: the fast equivalent of fk_stacked(q, collision_links)."""
+        q = self._as_q(q)
+        batch = q.shape[0]
+        frames, _, _ = self._joint_frames(q, False)
+        frames = [(self._base_r.T[:, None, :].expand(3, batch, 3), self._base_t.expand(batch, 3))] + frames
+        rots, transes = [], []
+        for i, k in enumerate(self._link_attach.tolist()):
+            rot, trans = frames[k + 1]
+            flat = rot.reshape(3, batch * 3) if rot.is_contiguous() else rot.contiguous().reshape(3, batch * 3)
+            transes.append(trans + (self._link_offset_t[i] @ flat).reshape(batch, 3))
+            rots.append((self._link_offset_r[i].T @ flat).reshape(3, batch, 3).permute(1, 2, 0))
+        return torch.stack(rots, 1), torch.stack(transes, 1)
 
     def _as_q(self, q) -> Tensor:
         q = torch.as_tensor(q, device=self.device, dtype=self.dtype)

@@ -1,0 +1,3 @@
+name: snap_multi  # reachable when the straight joint-space path from q_start to any of the IK solutions is free
+k: 8  # IK solutions per grasp from k deterministic starts (besides the ik artifact's own)
+max_joint_step: 0.05  # radians between waypoints
