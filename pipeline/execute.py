@@ -2,7 +2,9 @@
 dask.distributed cluster (a LocalCluster of processes, or an existing scheduler), one record per task."""
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
+import multiprocessing
 import logging
 import os
 import sys
@@ -191,23 +193,30 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
             return run_on_client(client, graph, progress)
     graph = dict(graph)
     workers = int(executor.get("n_workers") or 1)
+    if kind == "sync":
+        with _keep_streams():
+            if progress:
+                with ProgressBar(out=sys.stderr, dt=0.5):
+                    return dask.get(graph, "collect")
+            return dask.get(graph, "collect")
     if kind == "threads":
-        get = dask.threaded.get
-        kwargs = {"num_workers": workers}
+        get, pool = dask.threaded.get, concurrent.futures.ThreadPoolExecutor(workers)
     elif kind == "processes":
         get = dask.multiprocessing.get
-        kwargs = {"num_workers": workers}
-        dask.config.set({"multiprocessing.context": "spawn"})
-    elif kind == "sync":
-        get = dask.get
-        kwargs = {}
+        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
-    with _keep_streams():
-        if progress:
-            with ProgressBar(out=sys.stderr, dt=0.5):
-                return get(graph, "collect", **kwargs)
-        return get(graph, "collect", **kwargs)
+    try:
+        with _keep_streams():
+            if progress:
+                with ProgressBar(out=sys.stderr, dt=0.5):
+                    return get(graph, "collect", pool=pool)
+            return get(graph, "collect", pool=pool)
+    finally:
+        # When a task fails, dask raises at once while other tasks are still running: wait for them, so that
+        # nothing is cut off mid-read or mid-write by the interpreter's exit (a read cut off at exit looks
+        # like a corrupt artifact to the verification of a cached one).
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 # ---------------------------------------------------------------- dask.distributed

@@ -7,9 +7,7 @@ meshes (link frame) parsed from the URDF's <collision> elements.
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import io
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -241,6 +239,16 @@ def _homogeneous(rot: Tensor, trans: Tensor) -> Tensor:
     return torch.cat([torch.cat([rot, trans[:, :, None]], dim=2), bottom], dim=1)
 
 
+def _quiet_urdf_parser() -> None:
+    """urdf_parser_py reports tags it does not know (<material> in <collision>) through a module-level hook:
+    silence the hook itself. Redirecting sys.stderr instead is process-wide and not thread-safe (it swallowed
+    other threads' output under executor=threads)."""
+    from pytorch_kinematics.urdf_parser_py import xml_reflection
+    from pytorch_kinematics.urdf_parser_py.xml_reflection import core
+
+    core.on_error = xml_reflection.on_error = lambda message: None  # the package re-exports core's names
+
+
 class RobotModel:
     """Batched kinematics of one robot (torch, one device and dtype)."""
 
@@ -253,9 +261,8 @@ class RobotModel:
         self.urdf = spec.urdf_info or URDFInfo.parse(spec.urdf_path)
         with open(spec.urdf_path, "rb") as f:
             data = f.read()
-        # urdf_parser_py complains about tags it does not know (<material> in <collision>): noise, not errors.
-        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
-            self.chain = pk.build_chain_from_urdf(data).to(device=self.device, dtype=dtype)
+        _quiet_urdf_parser()
+        self.chain = pk.build_chain_from_urdf(data).to(device=self.device, dtype=dtype)
         self.root_link = self.chain._root.link.name if hasattr(self.chain, "_root") else self.urdf.links[0]
         self.serial_chain = pk.SerialChain(self.chain, spec.tcp_link, self.root_link, dtype=dtype, device=self.device)
         if self.serial_chain.get_joint_parameter_names() != spec.joint_names:
