@@ -30,7 +30,7 @@ import manifold3d
 import numpy as np
 
 from components.corpus import Corpus
-from components.world.environment import check_n_objects, register_environment
+from components.world.environment import check_environment_dict, check_n_objects, register_environment
 from components.world.placement import PlacedObject, Rect, Workspace, fcl_mesh_object, place_upright
 from components.world.scene import SceneGeometry, SceneObject
 from components.world.tabletop import TableConfig, box_arrays
@@ -98,12 +98,7 @@ class BoxConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "BoxConfig":
-        d = dict(d)
-        if d.get("name", "box") != "box":
-            raise ValueError(f"environment.name must be 'box' here, got {d.get('name')!r}")
-        for key in ("table", "box", "workspace"):
-            if not isinstance(d.get(key), Mapping):
-                raise ValueError(f"environment.{key} must be a mapping, got {d.get(key)!r}")
+        d = check_environment_dict(d, "box", ("table", "box", "workspace"))
         table = TableConfig.from_dict(d["table"])
         box = BoxGeometry.from_dict(d["box"])
         if not table.top.contains_rect(box.outer):

@@ -48,6 +48,18 @@ def make_environment(environment_cfg: dict) -> Environment:
     return _FACTORIES[name](environment_cfg)
 
 
+def check_environment_dict(d: Mapping, name: str, mappings: tuple[str, ...]) -> dict:
+    """A copy of an environment config after the checks every environment shares: its name, and that
+    the named sub-configs are mappings (errors name the `environment.<key>`)."""
+    d = dict(d)
+    if d.get("name", name) != name:
+        raise ValueError(f"environment.name must be {name!r} here, got {d.get('name')!r}")
+    for key in mappings:
+        if not isinstance(d.get(key), Mapping):
+            raise ValueError(f"environment.{key} must be a mapping, got {d.get(key)!r}")
+    return d
+
+
 def check_n_objects(n_objects) -> int:
     if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) or n_objects < 1:
         raise ValueError(f"scene.n_objects must be an integer >= 1, got {n_objects!r}")

@@ -21,7 +21,7 @@ import numpy as np
 import trimesh
 
 from components.corpus import Corpus
-from components.world.environment import check_n_objects, register_environment, sample_scene, scene_seed
+from components.world.environment import check_environment_dict, check_n_objects, register_environment, sample_scene, scene_seed
 from components.world.placement import PlacedObject, Rect, Workspace, place_upright
 from components.world.scene import SceneGeometry, SceneObject
 
@@ -58,12 +58,7 @@ class TabletopConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TabletopConfig":
-        d = dict(d)
-        if d.get("name", "tabletop") != "tabletop":
-            raise ValueError(f"environment.name must be 'tabletop' here, got {d.get('name')!r}")
-        for key in ("table", "placement", "workspace"):
-            if not isinstance(d.get(key), Mapping):
-                raise ValueError(f"environment.{key} must be a mapping, got {d.get(key)!r}")
+        d = check_environment_dict(d, "tabletop", ("table", "placement", "workspace"))
         table = TableConfig.from_dict(d["table"])
         placement = Rect.from_dict(d["placement"], "environment.placement")
         if not table.top.contains_rect(placement):
