@@ -4,5 +4,5 @@
 hydra:
   sweeper:
     params:
-      +experiment: tabletop_mugs,box_mugs,mixed_mugs,tabletop_mugs_untargeted,tabletop_mugs_blind,tabletop_bottles,tabletop_3dnet
+      +experiment: tabletop_mugs,box_mugs,mixed_mugs,tabletop_mugs_untargeted,tabletop_mugs_blind,tabletop_bottles,tabletop_bottles_anyfree,tabletop_3dnet
       noise: none,kinect
