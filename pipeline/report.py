@@ -85,6 +85,8 @@ def summarise(manifest_path: Path) -> dict | None:
 
 
 def _verdict(row: dict) -> str:
+    if row["experiment"].endswith("_untargeted"):  # an ablation: lower than the targeted row is the point
+        return "ablation: compare with the targeted row"
     seed = SEED.get(row["experiment"], {}).get(row["noise"])
     if seed is None:
         return "no seed figure"
