@@ -30,7 +30,7 @@ import manifold3d
 import numpy as np
 
 from components.corpus import Corpus
-from components.world.environment import check_environment_dict, check_n_objects, register_environment
+from components.world.environment import check_environment_dict, check_n_objects, integer_setting, placement_settings, register_environment
 from components.world.placement import PlacedObject, Rect, Workspace, fcl_mesh_object, place_upright
 from components.world.scene import SceneGeometry, SceneObject
 from components.world.tabletop import TableConfig, box_arrays
@@ -105,16 +105,9 @@ class BoxConfig:
             raise ValueError(f"environment.box (x {box.outer.x_range}, y {box.outer.y_range}) must stand on the "
                              f"table top (x {table.top.x_range}, y {table.top.y_range})")
         workspace = Workspace.from_dict(d["workspace"], "environment.workspace")
-        clearance = float(d.get("clearance", 0.005))
-        if not clearance >= 0:
-            raise ValueError(f"environment.clearance must be >= 0, got {d.get('clearance')!r}")
-        max_attempts = d.get("max_attempts", 300)
-        if isinstance(max_attempts, bool) or not isinstance(max_attempts, (int, np.integer)) or max_attempts < 1:
-            raise ValueError(f"environment.max_attempts must be an integer >= 1, got {max_attempts!r}")
-        restarts = d.get("restarts", 10)
-        if isinstance(restarts, bool) or not isinstance(restarts, (int, np.integer)) or restarts < 0:
-            raise ValueError(f"environment.restarts must be an integer >= 0, got {restarts!r}")
-        return cls(table, box, workspace, clearance, int(max_attempts), int(restarts))
+        clearance, max_attempts = placement_settings(d, default_attempts=300)
+        restarts = integer_setting(d, "restarts", 10, 0)
+        return cls(table, box, workspace, clearance, max_attempts, restarts)
 
 
 def _union_arrays(ranges: list[tuple]) -> tuple[np.ndarray, np.ndarray]:

@@ -60,6 +60,22 @@ def check_environment_dict(d: Mapping, name: str, mappings: tuple[str, ...]) -> 
     return d
 
 
+def integer_setting(d: Mapping, key: str, default: int, minimum: int) -> int:
+    """An integer `environment.<key>` (bools refused) of at least `minimum`."""
+    value = d.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"environment.{key} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def placement_settings(d: Mapping, default_attempts: int) -> tuple[float, int]:
+    """(clearance, max_attempts) of an environment config, the settings every placement shares."""
+    clearance = float(d.get("clearance", 0.005))
+    if not clearance >= 0:
+        raise ValueError(f"environment.clearance must be >= 0, got {d.get('clearance')!r}")
+    return clearance, integer_setting(d, "max_attempts", default_attempts, 1)
+
+
 def check_n_objects(n_objects) -> int:
     if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) or n_objects < 1:
         raise ValueError(f"scene.n_objects must be an integer >= 1, got {n_objects!r}")

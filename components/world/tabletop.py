@@ -21,7 +21,7 @@ import numpy as np
 import trimesh
 
 from components.corpus import Corpus
-from components.world.environment import check_environment_dict, check_n_objects, register_environment, sample_scene, scene_seed
+from components.world.environment import check_environment_dict, check_n_objects, placement_settings, register_environment, sample_scene, scene_seed
 from components.world.placement import PlacedObject, Rect, Workspace, place_upright
 from components.world.scene import SceneGeometry, SceneObject
 
@@ -65,13 +65,8 @@ class TabletopConfig:
             raise ValueError(f"environment.placement (x {placement.x_range}, y {placement.y_range}) must lie on "
                              f"the table top (x {table.top.x_range}, y {table.top.y_range})")
         workspace = Workspace.from_dict(d["workspace"], "environment.workspace")
-        clearance = float(d.get("clearance", 0.005))
-        if not clearance >= 0:
-            raise ValueError(f"environment.clearance must be >= 0, got {d.get('clearance')!r}")
-        max_attempts = d.get("max_attempts", 200)
-        if isinstance(max_attempts, bool) or not isinstance(max_attempts, (int, np.integer)) or max_attempts < 1:
-            raise ValueError(f"environment.max_attempts must be an integer >= 1, got {max_attempts!r}")
-        return cls(table, placement, workspace, clearance, int(max_attempts))
+        clearance, max_attempts = placement_settings(d, default_attempts=200)
+        return cls(table, placement, workspace, clearance, max_attempts)
 
 
 def box_arrays(x_range, y_range, z_range) -> tuple[np.ndarray, np.ndarray]:
