@@ -31,13 +31,14 @@ def run(config: dict, run_dir: Path) -> dict:
                       verify=bool(store_cfg.get("verify", True)), aggregate_device=executor.get("train_device"),
                       **thread_counts(executor))
     started = time.perf_counter()
-    records = run_tasks(tasks, runtime, executor, progress=bool(config.get("progress", True)))
+    timings: dict = {}
+    records = run_tasks(tasks, runtime, executor, progress=bool(config.get("progress", True)), timings=timings)
     metrics = None
     for record in records:
         if record["stage"] == "evaluate":
             metrics = store.open("evaluate", record["key"], check=False).attrs["metrics"]
     manifest = {"store": str(store.root), "name": config.get("name"), "config": config, "tasks": records,
-                "metrics": metrics,
+                "metrics": metrics, **timings,
                 "seconds": time.perf_counter() - started}
     run_dir.mkdir(parents=True, exist_ok=True)
     tmp = run_dir / ".manifest.json.tmp"

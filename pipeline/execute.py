@@ -185,14 +185,29 @@ def build_graph(tasks: list[Task], runtime: Runtime, executor: dict):
     return HighLevelGraph(layers, dependencies)
 
 
-def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool = True) -> list[dict]:
+def _preload(stage_names: tuple[str, ...]) -> float:
+    import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
+    from pipeline.stage import preload
+
+    return preload(stage_names)
+
+
+def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool = True,
+              timings: dict | None = None) -> list[dict]:
+    """Run the graph; `timings` (if given) receives `preload_seconds`: the workers' module imports before
+    the first task (in this process for local executors; the slowest worker for distributed ones)."""
     graph = build_graph(tasks, runtime, executor)
     kind = executor.get("name", "threads")
+    stage_names = tuple(dict.fromkeys(t.stage for t in tasks))
+    timings = timings if timings is not None else {}
     if kind == "distributed":
         with open_cluster(executor) as client:
+            timings["preload_seconds"] = max(client.run(_preload, stage_names).values(), default=0.0)
             return run_on_client(client, graph, progress)
     graph = dict(graph)
     workers = int(executor.get("n_workers") or 1)
+    if kind in ("sync", "threads"):  # process workers preload in their initializer
+        timings["preload_seconds"] = _preload(stage_names)
     if kind == "sync":
         with _keep_streams():
             if progress:
@@ -203,7 +218,8 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
         get, pool = dask.threaded.get, concurrent.futures.ThreadPoolExecutor(workers)
     elif kind == "processes":
         get = dask.multiprocessing.get
-        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                                      initializer=_preload, initargs=(stage_names,))
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
     try:

@@ -48,6 +48,9 @@ class Stage:
     # (input name, predicate on the stage's params): inputs present only where the predicate holds, so
     # that e.g. one planner can read an artifact the others do not depend on (per-scene stages only).
     optional_inputs: tuple[tuple[str, Callable[[dict], bool]], ...] = ()
+    # modules the stage function imports lazily: imported once per worker before any task runs, so that
+    # import time is not counted in (and does not skew) the first task's seconds
+    imports: tuple[str, ...] = ()
 
     def active_inputs(self, params: dict) -> tuple[str, ...]:
         """The inputs of a task with these params: the declared ones, then the optional ones that apply."""
@@ -67,14 +70,15 @@ STAGES: dict[str, Stage] = {}
 
 
 def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True,
-             optional_inputs: dict[str, Callable[[dict], bool]] | None = None):
+             optional_inputs: dict[str, Callable[[dict], bool]] | None = None, imports: tuple[str, ...] = ()):
     """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
 
     Per-scene stages name other per-scene stages as inputs. Aggregate stages (per_scene=False) name
     `"<stage>@<split>"` for every artifact of a per-scene stage in one split, or another aggregate stage.
     `optional_inputs` {name: predicate(params) -> bool} (per-scene stages): an input that a task has only
     where the predicate holds for its params; it then enters the task's key like any input, and it may
-    name a stage registered later (tasks are ordered by their dependencies)."""
+    name a stage registered later (tasks are ordered by their dependencies). `imports`: modules the
+    function imports lazily, preloaded by every worker before its first task (see `preload`)."""
 
     def wrap(fn):
         if name in STAGES:
@@ -82,10 +86,21 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
         if optional_inputs and not per_scene:
             raise ValueError(f"stage {name!r}: optional inputs are for per-scene stages")
         STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene,
-                             tuple((optional_inputs or {}).items()))
+                             tuple((optional_inputs or {}).items()), tuple(imports))
         return fn
 
     return wrap
+
+
+def preload(stage_names) -> float:
+    """Import the modules the named stages declared (once per process); returns the seconds it took."""
+    import importlib
+    import time
+
+    started = time.perf_counter()
+    for module in dict.fromkeys(m for name in stage_names for m in STAGES[name].imports):
+        importlib.import_module(module)
+    return time.perf_counter() - started
 
 
 def select(config: dict, path: str) -> Any:

@@ -44,9 +44,22 @@ def scene_camera(scene: ArtifactView):
 
 
 def robot_model(scene: ArtifactView, device: str = "cpu"):
+    """The scene's robot, built once per thread (URDF parse and kinematic chain: ~0.1 s, paid by ik,
+    prune and plan_check of every scene otherwise). Per thread, not per process: the model carries
+    torch state that concurrent tasks should not share."""
     from components.robot.model import RobotModel, RobotSpec
+    from pipeline.keys import canonical_json
 
-    return RobotModel(RobotSpec.from_config(scene.attrs["robot"]), device=device)
+    cache = _MODELS.__dict__.setdefault("models", OrderedDict())
+    key = (canonical_json(scene.attrs["robot"]), str(device))
+    if key not in cache:
+        cache[key] = RobotModel(RobotSpec.from_config(scene.attrs["robot"]), device=device)
+        while len(cache) > 4:
+            cache.popitem(last=False)
+    return cache[key]
+
+
+_MODELS = threading.local()
 
 
 def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict | None = None):
@@ -87,7 +100,12 @@ _CHECKER_LOCK = threading.Lock()
 # ---------------------------------------------------------------- per-scene stages (registration order = DAG order)
 
 
-@register("scene", "1", reads=("environment", "corpus", "robot", "camera", "scene.n_objects", "seed"))
+_LABEL_IMPORTS = ("torch", "trimesh", "fcl", "scipy.spatial", "pytorch_kinematics", "components.robot.model",
+                  "components.robot.ik", "components.collision.fast", "components.planning")
+
+
+@register("scene", "1", reads=("environment", "corpus", "robot", "camera", "scene.n_objects", "seed"),
+          imports=("trimesh", "fcl", "components.corpus", "components.world"))
 def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.corpus import Corpus
     from components.robot.model import RobotSpec
@@ -112,7 +130,7 @@ def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, attrs)
 
 
-@register("grasps", "1", reads=("grasps",), inputs=("scene",))
+@register("grasps", "1", reads=("grasps",), inputs=("scene",), imports=("components.grasps",))
 def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.grasps import GraspParams, propose_grasps
 
@@ -127,7 +145,7 @@ def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"n_proposals": int(proposals.uv.shape[0])})
 
 
-@register("ik", "2", reads=("ik",), inputs=("scene", "grasps"))
+@register("ik", "2", reads=("ik",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS)
 def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.robot.ik import IKParams, solve_ik
 
@@ -142,7 +160,7 @@ def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                         "rotation_tolerance": ik_params.rotation_tolerance})
 
 
-@register("prune", "2", reads=("collision",), inputs=("scene", "grasps"))
+@register("prune", "2", reads=("collision",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS)
 def prune_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.planning import prune_gripper
 
@@ -157,7 +175,8 @@ def _planner_reads_depth(params: dict) -> bool:
 
 
 @register("plan_check", "2", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
-          optional_inputs={"prune": lambda p: not _planner_reads_depth(p), "render": _planner_reads_depth})
+          optional_inputs={"prune": lambda p: not _planner_reads_depth(p), "render": _planner_reads_depth},
+          imports=_LABEL_IMPORTS)
 def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The label, by the planner `planner.name` names (components/planning); depth_snap has the render
     as an input instead of prune and reads only its depth, the scene's camera and robot, and ik."""
@@ -214,7 +233,8 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
     return StageOutput(arrays, attrs)
 
 
-@register("render", "2", reads=("render", "noise"), inputs=("scene",))
+@register("render", "2", reads=("render", "noise"), inputs=("scene",),
+          imports=("pybullet", "components.render.depth", "components.render.noise"))
 def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.render.depth import render_depth
     from components.render.noise import apply_noise, resolve_noise
@@ -231,7 +251,7 @@ def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"noise": noise, "backend": r["backend"]})
 
 
-@register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"))
+@register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"), imports=("components.learn.encode",))
 def encode_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.learn.encode import encode_scene
 

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 import trimesh
 
-from components.collision.geometry import LinkGeometry, aabbs_overlap, collide, fcl_bvh, fcl_transform, world_aabbs
+from components.collision.geometry import aabbs_overlap, collide, fcl_bvh, fcl_transform, robot_link_geometry, world_aabbs
 from components.collision.self_collision import SelfCollisionPairs, compute_self_collision_pairs
 from components.robot.model import RobotModel
 
@@ -52,10 +52,9 @@ class RobotCollisionChecker:
                  self_collision_seed: int = 0, fk_chunk: int = 16384):
         self.model = model
         self.fk_chunk = fk_chunk
-        meshes = model.link_collision_meshes()
         self.links = list(model.collision_links)  # arm and gripper links, the order of every [.., L, ..] axis
         self.link_index = {name: i for i, name in enumerate(self.links)}
-        self.geometry = [LinkGeometry.from_mesh(name, meshes[name]) for name in self.links]
+        self.geometry = robot_link_geometry(model)
         self.gripper_ids = [self.link_index[name] for name in model.gripper_links]
 
         self.environment = [m for m in environment_meshes if len(m.faces) > 0]

@@ -18,6 +18,7 @@ Device-agnostic torch: FK, sphere centres and distance lookups run on model.devi
 """
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import asdict, dataclass, fields
 
@@ -27,11 +28,13 @@ import trimesh
 
 from components.collision.checker import CheckStats, RobotCollisionChecker
 from components.collision.sdf import SceneDistanceField, SDFParams
+from components.disk_cache import load_arrays, store_arrays
 from components.collision.spheres import fit_link_spheres, link_fit_params
 from components.robot.model import RobotModel
 
 _PAD_RADIUS = -1e3  # padding spheres: always clear
-_TABLES: dict[tuple, tuple] = {}  # joint-space self-pair tables, per robot and parameters
+_TABLES: dict[tuple, tuple] = {}  # joint-space self-pair tables, per robot and parameters (and on disk)
+_TABLE_KIND = "pair-tables-v1"
 
 
 @dataclass(frozen=True)
@@ -148,7 +151,7 @@ class FastCollisionChecker:
         the distal hull moves relative to the proximal link per radian. Then at any q
             distance(q) >= table(node) - sum_j rho_j |q_j - node_j|
         (the distance between two sets changes at most by the largest point displacement), so a pair whose
-        bound exceeds the margin is proven apart without touching its geometry. Cached in memory."""
+        bound exceeds the margin is proven apart without touching its geometry. Cached in memory and on disk."""
         import fcl
 
         model, exact = self.model, self.exact
@@ -164,8 +167,14 @@ class FastCollisionChecker:
             joints = list(range(int(attach[a]) + 1, int(attach[b]) + 1))
             if not 1 <= len(joints) <= 2:
                 continue
-            key = (model.urdf.sha256, model.spec.finger_opening, self.links[a], self.links[b], tuple(joints),
+            hulls = hashlib.sha256(np.asarray(exact.geometry[a].hull.vertices, np.float64).tobytes()
+                                   + np.asarray(exact.geometry[b].hull.vertices, np.float64).tobytes()).hexdigest()
+            key = (model.urdf.sha256, hulls, model.spec.finger_opening, self.links[a], self.links[b], tuple(joints),
                    self.params.pair_table_step, tuple(np.round(model.q_start.cpu().double().numpy(), 9)))
+            if key not in _TABLES:
+                stored = load_arrays(_TABLE_KIND, key)
+                if stored is not None and set(stored) == {"values", "lows", "steps", "rho"}:
+                    _TABLES[key] = (stored["values"], list(stored["lows"]), list(stored["steps"]), list(stored["rho"]))
             if key not in _TABLES:
                 hull_b = poses0[b, :3, :3] @ np.asarray(exact.geometry[b].hull.vertices).T
                 hull_b = hull_b.T + poses0[b, :3, 3]  # world, at q_start
@@ -191,6 +200,8 @@ class FastCollisionChecker:
                 values = np.maximum(values, 0.0) - 1e-6  # touching or FCL's -1 for overlap: no proof there
                 _TABLES[key] = (values.reshape([len(x) for x in axes]), [x[0] for x in axes],
                                 [x[1] - x[0] for x in axes], rho)
+                store_arrays(_TABLE_KIND, key, dict(zip(("values", "lows", "steps", "rho"),
+                                                        (np.asarray(v, np.float64) for v in _TABLES[key]))))
             values, lows, steps, rho = _TABLES[key]
             dev, dt = model.device, model.dtype
             tables.append((p, joints, torch.as_tensor(values.reshape(-1), device=dev, dtype=dt),

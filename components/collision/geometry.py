@@ -58,6 +58,25 @@ class LinkGeometry:
         )
 
 
+_LINK_GEOMETRY: dict[tuple, list[tuple]] = {}  # per robot: (name, hull, convex, box, half extents, probe)
+
+
+def robot_link_geometry(model) -> list[LinkGeometry]:
+    """LinkGeometry of model.collision_links, in that order. The hulls, fcl.Convex shapes and boxes are
+    computed once per robot and process (they cost ~0.2 s); each call gets its own fcl.CollisionObjects,
+    since checkers move them (setTransform) and may run in different threads."""
+    key = (model.urdf.sha256, model.spec.finger_opening, tuple(model.collision_links))
+    if key not in _LINK_GEOMETRY:
+        meshes = model.link_collision_meshes()
+        parts = []
+        for name in model.collision_links:
+            g = LinkGeometry.from_mesh(name, meshes[name])
+            parts.append((name, g.hull, fcl_convex(g.hull), g.link_from_box, g.box_half_extents, g.probe_point))
+        _LINK_GEOMETRY[key] = parts
+    return [LinkGeometry(name, hull, fcl.CollisionObject(convex, fcl.Transform()), box, half, probe)
+            for name, hull, convex, box, half, probe in _LINK_GEOMETRY[key]]
+
+
 def world_aabbs(world_from_link: np.ndarray, links: list[LinkGeometry]) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned boxes of the links' oriented boxes: poses [N, L, 4, 4] -> (lo, hi) each [N, L, 3].
 

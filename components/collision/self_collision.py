@@ -4,12 +4,13 @@ Excluded: (1) adjacent pairs: a link and its nearest ancestor with collision geo
 inside a rigid group (links joined by fixed joints or by the finger joints, which are held at
 finger_opening: link7 / hand / fingers), since their relative pose never changes; (2) pairs that never
 collide in `n_samples` random in-limit configurations (seeded); (3) pairs that always collide there.
-The result is computed once per (URDF sha256, finger opening, samples, seed) and kept in memory: it
-costs about a second, well under the 10 s budget, so no file cache (which concurrent workers would
-have to write safely) is needed. `always` pairs also give the link connectivity the checker relies on.
+The result is computed once per (URDF sha256, link hulls, finger opening, samples, seed) and kept in
+memory and in the disk cache (components/disk_cache.py): about a second otherwise, paid by every new
+worker process. `always` pairs also give the link connectivity the checker relies on.
 """
 from __future__ import annotations
 
+import hashlib
 import itertools
 import time
 from dataclasses import dataclass, field
@@ -18,10 +19,12 @@ import fcl
 import numpy as np
 import torch
 
+from components.disk_cache import load_json, store_json
 from components.collision.geometry import LinkGeometry, aabbs_overlap, collide, fcl_transform, world_aabbs
 
 Pair = tuple[str, str]
 _CACHE: dict[tuple, "SelfCollisionPairs"] = {}
+_KIND = "self-pairs-v1"
 
 
 @dataclass
@@ -86,9 +89,21 @@ def pair_collisions(world_from_link: np.ndarray, geometry: list[LinkGeometry], p
 
 
 def compute_self_collision_pairs(model, geometry: dict[str, LinkGeometry], n_samples: int = 3000, seed: int = 0) -> SelfCollisionPairs:
-    key = (model.urdf.sha256, model.spec.finger_opening, tuple(model.collision_links), n_samples, seed)
+    hulls = hashlib.sha256(b"".join(np.asarray(geometry[link].hull.vertices, np.float64).tobytes()
+                                     for link in model.collision_links)).hexdigest()
+    key = (model.urdf.sha256, hulls, model.spec.finger_opening, tuple(model.collision_links), n_samples, seed)
     if key in _CACHE:
         return _CACHE[key]
+    stored = load_json(_KIND, key)
+    if stored is not None:
+        try:
+            pairs = {k: [tuple(p) for p in stored[k]] for k in ("checked", "adjacent", "never", "always")}
+            result = SelfCollisionPairs(**pairs, n_samples=n_samples, seed=seed, seconds=float(stored["seconds"]),
+                                        counts={(a, b): int(c) for a, b, c in stored["counts"]})
+            _CACHE[key] = result
+            return result
+        except (KeyError, TypeError, ValueError):
+            pass  # unreadable: recompute
     started = time.perf_counter()
     links = model.collision_links
     geoms = [geometry[link] for link in links]
@@ -106,4 +121,6 @@ def compute_self_collision_pairs(model, geometry: dict[str, LinkGeometry], n_sam
     checked = sorted(p for p in counts if p not in excluded)
     result = SelfCollisionPairs(checked, adjacent, never, always, n_samples, seed, time.perf_counter() - started, counts)
     _CACHE[key] = result
+    store_json(_KIND, key, result.to_dict() | {"seconds": result.seconds,
+                                                "counts": [[a, b, c] for (a, b), c in result.counts.items()]})
     return result

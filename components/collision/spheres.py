@@ -15,12 +15,12 @@ are 1-Lipschitz and <= 0 at x, so g is in V; g is covered with slack delta, so x
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+
+from components.disk_cache import load_arrays, store_arrays
 
 _CACHE: dict[tuple, "LinkSpheres"] = {}
 
@@ -132,38 +132,21 @@ def link_fit_params(hull: trimesh.Trimesh, protrusion: float, protrusion_fractio
     return float(min(protrusion, max(2.5 * delta, protrusion_fraction * smallest))), float(h)
 
 
-# ---- an optional disk cache (the fit is a pure function of the hull and the parameters; a few seconds
-# per robot). REACHFCN_CACHE=<folder> picks the folder, REACHFCN_CACHE=off disables it.
-def _cache_file(key: tuple) -> str | None:
-    root = os.environ.get("REACHFCN_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "reachfcn"))
-    if root == "off":
-        return None
-    digest = hashlib.sha256(repr(("link-spheres-v1",) + key).encode()).hexdigest()[:32]
-    return os.path.join(root, "spheres", f"{digest}.npz")
+# ---- the disk cache (the fit is a pure function of the hull and the parameters; a few seconds per robot)
+_KIND = "spheres-v1"
 
 
 def _disk_load(key: tuple) -> "LinkSpheres | None":
-    path = _cache_file(key)
-    if path is None or not os.path.isfile(path):
+    data = load_arrays(_KIND, key)
+    if data is None:
         return None
     try:
-        with np.load(path) as data:
-            return LinkSpheres(data["centers"], data["radii"], float(data["spacing"]), data["bound_center"],
-                               float(data["bound_radius"]))
-    except Exception:  # a damaged cache file is recomputed
+        return LinkSpheres(data["centers"], data["radii"], float(data["spacing"]), data["bound_center"],
+                           float(data["bound_radius"]))
+    except KeyError:
         return None
 
 
 def _disk_store(key: tuple, value: "LinkSpheres") -> None:
-    path = _cache_file(key)
-    if path is None:
-        return
-    try:
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".tmp-", suffix=".npz")
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, centers=value.centers, radii=value.radii, spacing=value.spacing,
-                     bound_center=value.bound_center, bound_radius=value.bound_radius)
-        os.replace(tmp, path)  # atomic: concurrent writers store the same bytes
-    except OSError:
-        pass
+    store_arrays(_KIND, key, {"centers": value.centers, "radii": value.radii, "spacing": np.float64(value.spacing),
+                              "bound_center": value.bound_center, "bound_radius": np.float64(value.bound_radius)})
