@@ -38,6 +38,7 @@ def test_manifest_covers_all_stages_with_metrics(smoke):
     assert manifest["store"] == str(store)
     assert {t["stage"] for t in manifest["tasks"]} == STAGES
     assert all(t["status"] == "computed" for t in manifest["tasks"])
+    assert manifest["preload_seconds"] >= 0  # stage modules imported before the first task
     for t in manifest["tasks"]:
         assert Path(t["path"]).is_absolute() and (Path(t["path"]) / "zarr.json").is_file()
         assert Path(t["path"]) == store / t["stage"] / t["key"]
