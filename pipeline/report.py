@@ -100,6 +100,82 @@ def _verdict(row: dict) -> str:
     return "below the seed on " + " and ".join(missed)
 
 
+def _seed_train_count(text: str) -> int:
+    """'~1500' -> 1500, '1000 + 1000' -> 2000."""
+    return sum(int(part.strip().lstrip("~")) for part in text.split("+"))
+
+
+def protocol_differences(row: dict) -> list[str]:
+    """How this run's protocol differs from the seed's (scene counts, image size, network width)."""
+    out = []
+    seed_train = SEED.get(row["experiment"], {}).get("train")
+    if seed_train and row["scenes"]["train"] < _seed_train_count(seed_train):
+        out.append(f"{row['scenes']['train']} training scenes (the seed: {seed_train})")
+    if row["image"] != "640x480":
+        out.append(f"{row['image']} images (the seed: 640x480)")
+    if row["width"] is not None and float(row["width"]) != 1.0:
+        out.append(f"network width {row['width']} of VGG16's channels (the seed: the full VGG16)")
+    return out
+
+
+def _find(rows: list[dict], experiment: str, noise: str, blank_depth: bool = False) -> dict | None:
+    return next((r for r in rows if r["experiment"] == experiment and r["noise"] == noise
+                 and r["blank_depth"] == blank_depth), None)
+
+
+def notes(rows: list[dict]) -> list[str]:
+    """Generated remarks: why a row is below the seed (what was measured beside it), and what the
+    baselines and the ablation show. Facts from the rows only."""
+    out = []
+    reference = {noise: _find(rows, "tabletop_mugs", noise) for noise in ("none", "kinect")}
+    for r in rows:
+        if r["blank_depth"] or not _verdict(r).startswith("below"):
+            continue
+        seed = SEED[r["experiment"]][r["noise"]]
+        m = r["metrics"]
+        gaps = [f"accuracy {100 * m['accuracy']:.1f} vs {seed[0]:.1f}"]
+        if seed[1] is not None:
+            gaps.append(f"safety {_pct(m['safety'])} vs {seed[1]:.1f}")
+        facts = []
+        diffs = protocol_differences(r)
+        if diffs:
+            facts.append("the protocol differs from the seed's: " + "; ".join(diffs))
+        ref = reference.get(r["noise"])
+        if r["label_noise"] is not None:
+            ref_txt = (f" (tabletop_mugs: {_pct(ref['label_noise'])})"
+                       if ref is not None and ref is not r and ref["label_noise"] is not None else "")
+            facts.append(f"label noise {_pct(r['label_noise'])}{ref_txt}")
+        majority = (m.get("majority") or {}).get("accuracy")
+        if majority is not None:
+            facts.append(f"the majority class alone scores {_pct(majority)}")
+        facts.append(f"recall {_pct(m.get('recall'))}, AUROC {_pct(m.get('auroc'))}")
+        out.append(f"- **{r['experiment']}, noise={r['noise']}: below the seed** ({'; '.join(gaps)}). Measured beside "
+                   f"it: {'; '.join(facts)}.")
+    for r in rows:
+        if not r["blank_depth"]:
+            continue
+        full = _find(rows, r["experiment"].removesuffix("_blind"), r["noise"])
+        if full is None:
+            continue
+        delta = 100 * (full["metrics"]["accuracy"] - r["metrics"]["accuracy"])
+        out.append(f"- **Does the image matter?** {full['experiment']}, noise={r['noise']}: accuracy "
+                   f"{_pct(full['metrics']['accuracy'])} with the depth image, {_pct(r['metrics']['accuracy'])} with "
+                   f"it blanked ({delta:+.1f} points; safety {_pct(full['metrics']['safety'])} vs "
+                   f"{_pct(r['metrics']['safety'])}). The blanked model still sees the proposal channels (pixel "
+                   "position, normal, theta, sigma) with a fixed camera and table.")
+    for r in rows:
+        if not r["experiment"].endswith("_untargeted"):
+            continue
+        targeted = _find(rows, r["experiment"].removesuffix("_untargeted"), r["noise"])
+        if targeted is None:
+            continue
+        majority = (r["metrics"].get("majority") or {}).get("accuracy")
+        out.append(f"- **Targeted vs untargeted loss**, noise={r['noise']}: {_pct(targeted['metrics']['accuracy'])} vs "
+                   f"{_pct(r['metrics']['accuracy'])} accuracy (the seed: 80.5 vs 54.9); the untargeted model's recall "
+                   f"is {_pct(r['metrics'].get('recall'))} and the majority class scores {_pct(majority)}.")
+    return out
+
+
 def prediction_figure(row: dict, out_dir: Path) -> Path | None:
     """Depth | ground truth | prediction (p >= 0.5) on the first test scene with proposals."""
     from components.evaluate.figures import _pyplot, label_map
@@ -173,6 +249,9 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
               "neighbouring proposals (plan_check's `label_noise`). Majority: always predicting the training set's "
               "majority class. Recall @ safety 0.95: the threshold is chosen on the validation scenes as the lowest "
               "that keeps validation safety >= 0.95, then applied to the test scenes.", ""]
+    remarks = notes(rows)
+    if remarks:
+        lines += ["## Notes (generated from the rows above)", "", *remarks, ""]
     figure_lines = []
     for r in rows:
         if r["blank_depth"]:

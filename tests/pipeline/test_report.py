@@ -1,0 +1,32 @@
+"""The report's generated notes, on synthetic rows (the smoke DAG test covers reading real manifests)."""
+from pipeline.report import notes, protocol_differences
+
+
+def _row(experiment, noise="none", accuracy=0.9, safety=0.9, blank_depth=False, train=300, label_noise=0.05):
+    return {"experiment": experiment, "noise": noise, "blank_depth": blank_depth, "image": "160x120", "width": 0.25,
+            "scenes": {"train": train, "val": 20, "test": 20}, "label_noise": label_noise,
+            "metrics": {"accuracy": accuracy, "safety": safety, "recall": 0.7, "auroc": 0.9,
+                        "majority": {"accuracy": 0.6}}}
+
+
+def test_protocol_differences_name_counts_image_and_width():
+    diffs = protocol_differences(_row("box_mugs"))
+    assert any("300 training scenes (the seed: ~1000)" in d for d in diffs)
+    assert any("160x120" in d for d in diffs) and any("width 0.25" in d for d in diffs)
+    mixed = _row("mixed_mugs", train=600)
+    assert any("(the seed: 1000 + 1000)" in d for d in protocol_differences(mixed))
+    full = dict(_row("box_mugs", train=1000), image="640x480", width=1.0)
+    assert protocol_differences(full) == []
+
+
+def test_notes_explain_rows_below_the_seed_and_compare_baselines():
+    rows = [_row("tabletop_mugs", accuracy=0.88, safety=0.92),
+            _row("tabletop_mugs_blind", accuracy=0.87, safety=0.93, blank_depth=True),
+            _row("tabletop_mugs_untargeted", accuracy=0.59, safety=None),
+            _row("tabletop_3dnet", accuracy=0.85, safety=0.60, label_noise=0.11)]  # seed 80.5 / 63.6: safety below
+    text = "\n".join(notes(rows))
+    assert "tabletop_3dnet, noise=none: below the seed" in text and "safety 60.0 vs 63.6" in text
+    assert "label noise 11.0 (tabletop_mugs: 5.0)" in text
+    assert "tabletop_mugs, noise=none: below" not in text  # 88/92 beats 80.5/75.3
+    assert "Does the image matter?" in text and "+1.0 points" in text
+    assert "88.0 vs 59.0 accuracy" in text
