@@ -47,6 +47,31 @@ class CheckStats:
     narrow_seconds: float = 0.0
 
 
+@dataclass
+class PathBatch:
+    """Waypoints of many paths, path by path, as first_collisions takes them."""
+
+    q: torch.Tensor  # [N, dof] on the model's device
+    path_index: np.ndarray  # [N] int64, non-decreasing
+    first: np.ndarray  # [n_paths] int64: the answer being built, -1 = no collision (yet)
+    counts: np.ndarray  # [n_paths] waypoints per path
+    offset: np.ndarray  # [n_paths] row of each path's first waypoint
+
+    @classmethod
+    def build(cls, model: RobotModel, q_waypoints, path_index, n_paths: int) -> "PathBatch":
+        q = torch.as_tensor(np.asarray(q_waypoints) if not torch.is_tensor(q_waypoints) else q_waypoints,
+                            device=model.device, dtype=model.dtype).reshape(-1, model.dof)
+        path_index = np.asarray(path_index, dtype=np.int64)
+        counts = np.bincount(path_index, minlength=n_paths)
+        offset = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        return cls(q, path_index, np.full(n_paths, -1, dtype=np.int64), counts, offset)
+
+    def all_at_start(self) -> np.ndarray:
+        """Every non-empty path collides at its first waypoint (the static root is inside the environment)."""
+        self.first[self.counts > 0] = 0
+        return self.first
+
+
 class RobotCollisionChecker:
     def __init__(self, model: RobotModel, environment_meshes: list[trimesh.Trimesh], self_collision_samples: int = 3000,
                  self_collision_seed: int = 0, fk_chunk: int = 16384):
@@ -231,16 +256,12 @@ class RobotCollisionChecker:
         """
         import time
 
-        q_waypoints = torch.as_tensor(q_waypoints, device=self.model.device, dtype=self.model.dtype)
-        path_index = np.asarray(path_index, dtype=np.int64)
+        batch = PathBatch.build(self.model, q_waypoints, path_index, n_paths)
+        q_waypoints, path_index, first, offset = batch.q, batch.path_index, batch.first, batch.offset
         if reset_stats:
             self.stats = CheckStats()
-        first = np.full(n_paths, -1, dtype=np.int64)
-        counts = np.bincount(path_index, minlength=n_paths)
-        offset = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         if self.root_inside_environment:
-            first[counts > 0] = 0
-            return first
+            return batch.all_at_start()
         all_links = list(range(len(self.links)))
         for begin in range(0, len(q_waypoints), self.fk_chunk):
             end = min(begin + self.fk_chunk, len(q_waypoints))

@@ -20,16 +20,17 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 import trimesh
 
-from components.collision.checker import CheckStats, RobotCollisionChecker
+from components.collision.checker import CheckStats, PathBatch, RobotCollisionChecker
 from components.collision.sdf import SceneDistanceField, SDFParams
-from components.disk_cache import load_arrays, store_arrays
 from components.collision.spheres import fit_link_spheres, link_fit_params
+from components.disk_cache import load_arrays, store_arrays
+from components.params import params_from_dict
 from components.robot.model import RobotModel
 
 _PAD_RADIUS = -1e3  # padding spheres: always clear
@@ -54,13 +55,7 @@ class FastParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "FastParams":
-        values = {k: v for k, v in dict(values or {}).items() if k != "name"}
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ValueError(f"collision=fast params: unknown keys {unknown}; known keys are {sorted(known)}")
-        kwargs = {k: (int if known[k].type in ("int", int) else float)(v) for k, v in values.items()}
-        params = cls(**kwargs)
+        params = params_from_dict(cls, values, "collision=fast params")
         if (min(params.protrusion, params.sphere_spacing, params.sdf_spacing, params.sample_edge) <= 0 or params.margin < 0
                 or params.chunk < 1 or params.pair_table_step < 0):
             raise ValueError(f"collision=fast params must be positive: {params}")
@@ -351,17 +346,12 @@ class FastCollisionChecker:
     def first_collisions(self, q_waypoints, path_index: np.ndarray, n_paths: int, reset_stats: bool = True) -> np.ndarray:
         """As RobotCollisionChecker.first_collisions (identical results)."""
         exact, model = self.exact, self.model
-        q_waypoints = torch.as_tensor(np.asarray(q_waypoints) if not torch.is_tensor(q_waypoints) else q_waypoints,
-                                      device=model.device, dtype=model.dtype).reshape(-1, model.dof)
-        path_index = np.asarray(path_index, dtype=np.int64)
+        batch = PathBatch.build(model, q_waypoints, path_index, n_paths)
+        q_waypoints, path_index, first, offset = batch.q, batch.path_index, batch.first, batch.offset
         if reset_stats:
             self.stats = FastStats()
-        first = np.full(n_paths, -1, dtype=np.int64)
-        counts = np.bincount(path_index, minlength=n_paths)
-        offset = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         if exact.root_inside_environment:
-            first[counts > 0] = 0
-            return first
+            return batch.all_at_start()
         has_env = bool(exact.env_objects)
         for begin in range(0, len(q_waypoints), self.params.chunk):
             end = min(begin + self.params.chunk, len(q_waypoints))

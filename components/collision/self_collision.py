@@ -19,8 +19,8 @@ import fcl
 import numpy as np
 import torch
 
-from components.disk_cache import load_json, store_json
 from components.collision.geometry import LinkGeometry, aabbs_overlap, collide, fcl_transform, world_aabbs
+from components.disk_cache import load_json, store_json
 
 Pair = tuple[str, str]
 _CACHE: dict[tuple, "SelfCollisionPairs"] = {}

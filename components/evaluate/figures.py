@@ -47,49 +47,64 @@ def _pyplot():
     return plt
 
 
+class _PixelFigure:
+    """A matplotlib figure laid out in pixels (boxes from the top left), saved at 1 figure pixel per pixel."""
+
+    dpi = 100
+
+    def __init__(self, width: int, height: int):
+        self.plt = _pyplot()
+        self.width, self.height = width, height
+        self.fig = self.plt.figure(figsize=(width / self.dpi, height / self.dpi), dpi=self.dpi)
+
+    def axes(self, x0: float, y0: float, width: float, height: float):
+        return self.fig.add_axes([x0 / self.width, 1 - (y0 + height) / self.height, width / self.width, height / self.height])
+
+    def title(self, text: str, y0: float) -> None:
+        if text:
+            self.fig.text(0.5, 1 - y0 / self.height, text, ha="center", va="top", fontsize=9)
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        self.fig.savefig(path, dpi=self.dpi)
+        self.plt.close(self.fig)
+        return path
+
+
 def save_depth_and_labels(path: str | Path, depth: np.ndarray, y: np.ndarray, mask: np.ndarray,
                           title: str = "", scale: int | None = None) -> Path:
     """Fig 3: the depth image beside the label map, each an exact integer upscale of the images (every image
     pixel is scale x scale figure pixels, no interpolation), so the label colours can be counted."""
-    plt = _pyplot()
     h, w = depth.shape
     scale = scale or max(1, int(np.ceil(320 / w)))
     pw, ph = w * scale, h * scale
     margin, gap, top, bottom, bar = 20, 90, 40, 50, 14  # pixels
-    fig_w, fig_h = margin + pw + gap + pw + margin, top + ph + bottom
-    dpi = 100
-    fig = plt.figure(figsize=(fig_w / dpi, fig_h / dpi), dpi=dpi)
-
-    def axes(x0, y0, width, height):  # pixel box (from the top left) -> figure fraction
-        return fig.add_axes([x0 / fig_w, 1 - (y0 + height) / fig_h, width / fig_w, height / fig_h])
+    figure = _PixelFigure(margin + pw + gap + pw + margin, top + ph + bottom)
+    plt = figure.plt
 
     returns = depth[depth > 0]
     vmin, vmax = (float(returns.min()), float(returns.max())) if returns.size else (0.0, 1.0)
-    ax = axes(margin, top, pw, ph)
+    ax = figure.axes(margin, top, pw, ph)
     shown = np.ma.masked_where(depth <= 0, depth)
     cmap = plt.get_cmap("gray").copy()
     cmap.set_bad("black")
     image = ax.imshow(shown, cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest", aspect="auto")
     ax.set_axis_off()
     ax.set_title("depth (m; black: no return)", fontsize=9)
-    cax = axes(margin + pw + 8, top, bar, ph)
-    fig.colorbar(image, cax=cax)
+    cax = figure.axes(margin + pw + 8, top, bar, ph)
+    figure.fig.colorbar(image, cax=cax)
     cax.tick_params(labelsize=7)
 
-    ax = axes(margin + pw + gap, top, pw, ph)
+    ax = figure.axes(margin + pw + gap, top, pw, ph)
     ax.imshow(label_map(y, mask), interpolation="nearest", aspect="auto")
     ax.set_axis_off()
     ax.set_title("labels", fontsize=9)
     n_reach, n_prop = int((mask & (y != 0)).sum()), int(mask.sum())
     # The legend is text only: the label colours appear nowhere but in the map.
-    fig.text(0.5, 10 / fig_h, f"yellow: reachable ({n_reach})   blue: unreachable ({n_prop - n_reach})   "
-             f"purple: no proposal ({h * w - n_prop})", ha="center", va="bottom", fontsize=8)
-    if title:
-        fig.text(0.5, 1 - 8 / fig_h, title, ha="center", va="top", fontsize=9)
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    figure.fig.text(0.5, 10 / figure.height, f"yellow: reachable ({n_reach})   blue: unreachable ({n_prop - n_reach})   "
+                    f"purple: no proposal ({h * w - n_prop})", ha="center", va="bottom", fontsize=8)
+    figure.title(title, 8)
+    return figure.save(path)
 
 
 # ---------------------------------------------------------------- robot scenes (TinyRenderer RGB)
@@ -187,27 +202,20 @@ def render_robot_scene(robot: dict | None, q, meshes: list[Mesh], obstacle: Mesh
 
 def save_rgb_panels(path: str | Path, panels: list[tuple[np.ndarray, str]], title: str = "") -> Path:
     """Images side by side (each at its own pixel size, no resampling beyond matplotlib's placement)."""
-    plt = _pyplot()
-    dpi = 100
     heights = max(p[0].shape[0] for p in panels)
     widths = sum(p[0].shape[1] for p in panels)
     margin, gap, top = 10, 10, 40
-    fig_w, fig_h = 2 * margin + widths + gap * (len(panels) - 1), top + heights + margin
-    fig = plt.figure(figsize=(fig_w / dpi, fig_h / dpi), dpi=dpi)
+    figure = _PixelFigure(2 * margin + widths + gap * (len(panels) - 1), top + heights + margin)
     x = margin
     for image, caption in panels:
         h, w = image.shape[:2]
-        ax = fig.add_axes([x / fig_w, 1 - (top + h) / fig_h, w / fig_w, h / fig_h])
+        ax = figure.axes(x, top, w, h)
         ax.imshow(image, interpolation="nearest", aspect="auto")
         ax.set_axis_off()
         ax.set_title(caption, fontsize=8)
         x += w + gap
-    if title:
-        fig.text(0.5, 1 - 6 / fig_h, title, ha="center", va="top", fontsize=9)
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    figure.title(title, 6)
+    return figure.save(path)
 
 
 def upscale_nearest(image: np.ndarray, target_height: int) -> np.ndarray:

@@ -18,11 +18,12 @@ at the goal configuration touch the occupancy, 3 any link along the path (or sel
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 
+from components.params import params_from_dict
 from components.planning.snap import (GRIPPER_IN_COLLISION, NO_IK, PATH_IN_COLLISION, REACHABLE, PlanCheckResult,
                                       linear_waypoints, waypoint_counts)
 
@@ -37,12 +38,7 @@ class DepthSnapParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "DepthSnapParams":
-        values = {k: v for k, v in dict(values or {}).items() if k != "name"}
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ValueError(f"depth_snap params: unknown keys {unknown}; known keys are {sorted(known)}")
-        params = cls(**{k: (int if known[k].type in ("int", int) else float)(v) for k, v in values.items()})
+        params = params_from_dict(cls, values, "depth_snap params")
         if min(params.max_joint_step, params.voxel, params.chunk_waypoints) <= 0 or params.thickness < 0 or params.pad < 0:
             raise ValueError(f"depth_snap params must be positive: {params}")
         return params

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from components.collision.checker import RobotCollisionChecker
+from components.params import params_from_dict
 
 NO_IK, GRIPPER_IN_COLLISION, PATH_IN_COLLISION, REACHABLE = 1, 2, 3, 0
 
@@ -25,14 +26,7 @@ class SnapParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "SnapParams":
-        values = dict(values or {})
-        unknown = sorted(set(values) - {"max_joint_step", "chunk_waypoints"})
-        if unknown:
-            raise ValueError(f"snap params: unknown keys {unknown}; known keys are ['chunk_waypoints', 'max_joint_step']")
-        try:
-            params = cls(float(values.get("max_joint_step", cls.max_joint_step)), int(values.get("chunk_waypoints", cls.chunk_waypoints)))
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"snap params: {error}") from None
+        params = params_from_dict(cls, values, "snap params", ignore=())
         if not params.max_joint_step > 0 or params.chunk_waypoints < 1:
             raise ValueError(f"snap params: max_joint_step must be > 0 and chunk_waypoints >= 1, got {params}")
         return params

@@ -17,11 +17,12 @@ from v1 only where a start would have converged after stalling (none on the stan
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 
+from components.params import params_from_dict
 from components.robot.model import RobotModel
 
 Tensor = torch.Tensor
@@ -44,19 +45,7 @@ class IKParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "IKParams":
-        values = dict(values or {})
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ValueError(f"ik params: unknown keys {unknown}; known keys are {sorted(known)}")
-        kwargs = {}
-        for name, value in values.items():
-            kind = int if known[name].type in ("int", int) else float
-            try:
-                kwargs[name] = kind(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"ik params: {name} must be {kind.__name__}, got {value!r}") from None
-        params = cls(**kwargs)
+        params = params_from_dict(cls, values, "ik params", ignore=())
         params.validate()
         return params
 
