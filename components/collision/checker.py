@@ -32,6 +32,7 @@ import trimesh
 
 from components.collision.geometry import aabbs_overlap, collide, fcl_bvh, fcl_transform, robot_link_geometry, world_aabbs
 from components.collision.self_collision import SelfCollisionPairs, compute_self_collision_pairs
+from components.embree import contains
 from components.robot.model import RobotModel
 
 
@@ -153,7 +154,7 @@ class RobotCollisionChecker:
                 continue
             near = np.nonzero(np.all((flat >= lo) & (flat <= hi), axis=1) & ~inside)[0]
             if near.size:
-                inside[near] = mesh.contains(flat[near])
+                inside[near] = contains(mesh, flat[near])
         return inside.reshape(points.shape[:2]).any(axis=1)
 
     def _first_collisions(self, poses: np.ndarray, link_ids: list[int], group: np.ndarray, first: np.ndarray,

@@ -30,6 +30,8 @@ import numpy as np
 import torch
 import trimesh
 
+from components.embree import contains
+
 Axes = tuple[np.ndarray, np.ndarray, np.ndarray]  # grid node coordinates along x, y, z
 
 
@@ -104,7 +106,7 @@ def orthogonal_boxes(mesh: trimesh.Trimesh, max_cells: int = 20000) -> Orthogona
     # Generic fractions: a probe on a face diagonal (where ray tests are fragile) is practically impossible.
     probes = [c[:-1] + f * np.diff(c) for c, f in zip(coords, (0.4142135, 0.3183098, 0.5772156))]
     points = np.stack(np.meshgrid(*probes, indexing="ij"), axis=-1).reshape(-1, 3)
-    inside = np.asarray(mesh.contains(points)).reshape(shape)
+    inside = contains(mesh, points).reshape(shape)
     solid = _merge_cells(inside, coords)
     volume = sum(float(np.prod(hi - lo)) for lo, hi in solid)
     if not solid or abs(volume - float(mesh.volume)) > 1e-6 * max(float(mesh.volume), 1e-12):
@@ -185,7 +187,7 @@ def _mesh_lower_bound(mesh: trimesh.Trimesh, axes: Axes, params: SDFParams) -> n
         inside_box = np.nonzero(box == 0.0)[0]
         if inside_box.size:
             inside = np.zeros(len(nodes), dtype=bool)
-            inside[inside_box] = mesh.contains(nodes[inside_box])
+            inside[inside_box] = contains(mesh, nodes[inside_box])
             depth = _box_depth(sub_axes, lo, hi).reshape(-1)
             value = np.where(inside, -np.minimum(d, np.maximum(depth, 0.0)), value)
     out[sub] = value.reshape(tuple(len(a) for a in sub_axes))

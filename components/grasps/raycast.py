@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
-from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+from components.embree import first_hit_faces
 
 MAX_RAYS_PER_CALL = 1 << 20  # bounds the temporaries of one embree call (~100 MB)
 
@@ -20,7 +21,6 @@ class MeshRaycaster:
         self.face_normals = np.asarray(mesh.face_normals, dtype=np.float64)  # [F, 3], zero rows for degenerate faces
         self.face_origins = np.asarray(mesh.triangles[:, 0], dtype=np.float64)  # [F, 3]
         self.face_centroids = np.asarray(mesh.triangles_center, dtype=np.float64)  # [F, 3]
-        self._intersector = RayMeshIntersector(mesh) if len(mesh.faces) else None
 
     def first_hits(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """origins, directions: [n, 3] (directions need not be unit).
@@ -31,12 +31,10 @@ class MeshRaycaster:
         n = origins.shape[0]
         faces = np.full(n, -1, dtype=np.int64)
         distances = np.full(n, np.inf)
-        if self._intersector is None or n == 0:
+        if len(self.mesh.faces) == 0 or n == 0:
             return faces, distances
         units = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-        for start in range(0, n, MAX_RAYS_PER_CALL):
-            stop = min(n, start + MAX_RAYS_PER_CALL)
-            faces[start:stop] = self._intersector.intersects_first(origins[start:stop], units[start:stop])
+        faces = first_hit_faces(self.mesh, origins, units, MAX_RAYS_PER_CALL)
         hit = np.flatnonzero(faces >= 0)
         distances[hit] = self._plane_distances(faces[hit], origins[hit], units[hit])
         return faces, distances

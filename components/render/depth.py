@@ -11,6 +11,7 @@ import threading
 import numpy as np
 import trimesh
 
+from components.embree import hits as embree_hits
 from components.world.camera import Camera
 from components.world.scene import SceneGeometry
 
@@ -77,9 +78,7 @@ def raycast_hits(meshes: list[trimesh.Trimesh], camera: Camera):
     best_face = np.full(n, -1, dtype=np.int64)
     origins = np.broadcast_to(eye, directions.shape)
     for i, mesh in enumerate(meshes):
-        intersector = trimesh.ray.ray_pyembree.RayMeshIntersector(mesh)
-        faces, rays, points = intersector.intersects_id(origins, directions, multiple_hits=False,
-                                                        return_locations=True)
+        faces, rays, points = embree_hits(mesh, origins, directions)
         if len(rays) == 0:
             continue
         # Distance in units of the z = 1 ray is exactly the camera-frame depth of the hit.
