@@ -1,12 +1,15 @@
 """All embree use (trimesh's ray queries and `contains`) behind one process-wide lock.
 
-Why: two threads committing embree scenes at once crashed the process (a segfault in libembree4 during
-an `executor=threads` sweep, two plan_check tasks building distance fields side by side); embree's own
-task scheduler is the fragile part (see RenderKit/embree#560). Every scene is built, queried and
-released inside the lock, so no two embree calls overlap. The calls are milliseconds, so the lock costs
-little next to the tasks around it."""
+Why: long sweeps segfaulted twice in libembree4 while building a scene (a NULL read inside the
+TriangleMesh construction of trimesh's wrapper), once with executor=threads and once with executor=sync,
+after thousands of scenes; neither scene crashed on its own. trimesh's wrapper creates a new embree
+*device* (thread pool, allocator) per scene, so a sweep creates and destroys tens of thousands of them.
+Here every scene is built on one device per process, and every scene is built, queried and released
+inside one lock, so no two embree calls overlap (embree's task scheduler is fragile under concurrent
+commits too: RenderKit/embree#560). The calls take milliseconds; the lock costs little next to the tasks."""
 from __future__ import annotations
 
+import functools
 import threading
 
 import numpy as np
@@ -15,10 +18,47 @@ import trimesh
 EMBREE_LOCK = threading.RLock()
 
 
-def _intersector(mesh: trimesh.Trimesh):
-    from trimesh.ray.ray_pyembree import RayMeshIntersector
+_DEVICE = None
 
-    return RayMeshIntersector(mesh)
+
+def _device():
+    """The process's one embree device (created on first use, inside the lock)."""
+    global _DEVICE
+    if _DEVICE is None:
+        from embreex import rtcore
+
+        _DEVICE = rtcore.EmbreeDevice()
+    return _DEVICE
+
+
+@functools.lru_cache(maxsize=None)
+def _intersector_class():
+    """trimesh's RayMeshIntersector with its scene built on the shared device."""
+    from embreex import rtcore_scene
+    from trimesh import caching
+    from trimesh.ray import ray_pyembree
+
+    class SharedDeviceScene(ray_pyembree._EmbreeWrap):
+        def __init__(self, vertices, faces, scale):  # trimesh's _EmbreeWrap.__init__, on _device()
+            scaled = np.array(vertices, dtype=np.float64)
+            self.origin = scaled.min(axis=0)
+            self.scale = float(scale)
+            scaled = (scaled - self.origin) * self.scale
+            self.scene = rtcore_scene.EmbreeScene(_device())
+            ray_pyembree.TriangleMesh(scene=self.scene, vertices=scaled.astype(ray_pyembree._embree_dtype),
+                                      indices=np.asarray(faces).astype(np.int32))
+
+    class SharedDeviceIntersector(ray_pyembree.RayMeshIntersector):
+        @caching.cache_decorator
+        def _scene(self):
+            return SharedDeviceScene(vertices=self.mesh.vertices, faces=self.mesh.faces, scale=self._scale)
+
+    return SharedDeviceIntersector
+
+
+def _intersector(mesh: trimesh.Trimesh):
+    """An intersector for `mesh` (call inside the lock)."""
+    return _intersector_class()(mesh)
 
 
 def contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
