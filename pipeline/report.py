@@ -152,6 +152,16 @@ def notes(rows: list[dict]) -> list[str]:
         out.append(f"- **{r['experiment']}, noise={r['noise']}: below the seed** ({'; '.join(gaps)}). Measured beside "
                    f"it: {'; '.join(facts)}.")
     for r in rows:
+        majority = (r["metrics"].get("majority") or {}).get("accuracy")
+        if r["blank_depth"] or r["experiment"].endswith("_untargeted") or majority is None:
+            continue
+        margin = 100 * (r["metrics"]["accuracy"] - majority)
+        if margin < 5:
+            out.append(f"- **{r['experiment']}, noise={r['noise']}: only {margin:.1f} points above the majority class** "
+                       f"({_pct(majority)}; the seed's table gives no majority figure). Recall "
+                       f"{_pct(r['metrics'].get('recall'))} and AP {_pct(r['metrics'].get('average_precision'))}: the "
+                       "model finds few of the reachable proposals; its accuracy says less than the other rows'.")
+    for r in rows:
         if not r["blank_depth"]:
             continue
         full = _find(rows, r["experiment"].removesuffix("_blind"), r["noise"])

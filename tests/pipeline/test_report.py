@@ -30,3 +30,6 @@ def test_notes_explain_rows_below_the_seed_and_compare_baselines():
     assert "tabletop_mugs, noise=none: below" not in text  # 88/92 beats 80.5/75.3
     assert "Does the image matter?" in text and "+1.0 points" in text
     assert "88.0 vs 59.0 accuracy" in text
+    assert "above the majority class" not in text  # 85 vs 60: far above
+    close = "\n".join(notes([_row("tabletop_3dnet", accuracy=0.62, safety=0.7)]))
+    assert "tabletop_3dnet, noise=none: only 2.0 points above the majority class" in close
