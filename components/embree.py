@@ -56,9 +56,14 @@ def _intersector_class():
     return SharedDeviceIntersector
 
 
-def _intersector(mesh: trimesh.Trimesh):
-    """An intersector for `mesh` (call inside the lock)."""
-    return _intersector_class()(mesh)
+def _query(mesh: trimesh.Trimesh, query):
+    """query(intersector) for a fresh intersector of `mesh`, which is built, used and released inside the
+    lock (released: the only reference is dropped before the lock is)."""
+    with EMBREE_LOCK:
+        intersector = _intersector_class()(mesh)
+        result = query(intersector)
+        del intersector
+    return result
 
 
 def contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
@@ -66,11 +71,7 @@ def contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(points) == 0 or len(mesh.faces) == 0:
         return np.zeros(len(points), dtype=bool)
-    with EMBREE_LOCK:
-        intersector = _intersector(mesh)
-        inside = np.asarray(intersector.contains_points(points), dtype=bool)
-        del intersector  # released inside the lock
-    return inside
+    return _query(mesh, lambda intersector: np.asarray(intersector.contains_points(points), dtype=bool))
 
 
 def first_hit_faces(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, max_rays: int) -> np.ndarray:
@@ -78,19 +79,17 @@ def first_hit_faces(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.n
     faces = np.full(len(origins), -1, dtype=np.int64)
     if len(origins) == 0 or len(mesh.faces) == 0:
         return faces
-    with EMBREE_LOCK:
-        intersector = _intersector(mesh)
+
+    def query(intersector):
         for start in range(0, len(origins), max_rays):
             stop = min(len(origins), start + max_rays)
             faces[start:stop] = intersector.intersects_first(origins[start:stop], directions[start:stop])
-        del intersector
+
+    _query(mesh, query)
     return faces
 
 
 def hits(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(faces, ray indices, locations) of the first hit of every ray that hits, serialised."""
-    with EMBREE_LOCK:
-        intersector = _intersector(mesh)
-        out = intersector.intersects_id(origins, directions, multiple_hits=False, return_locations=True)
-        del intersector
-    return out
+    return _query(mesh, lambda intersector: intersector.intersects_id(origins, directions, multiple_hits=False,
+                                                                        return_locations=True))

@@ -283,6 +283,11 @@ class RobotCollisionChecker:
         q_waypoints = np.asarray(q_waypoints, dtype=np.float32).reshape(-1, self.model.dof)
         return int(self.first_collisions(q_waypoints, np.zeros(len(q_waypoints), dtype=np.int64), 1)[0])
 
+    def in_collision(self, q) -> np.ndarray:
+        """[N] bool: the whole robot at configurations q [N, dof] touches the environment or itself."""
+        q = np.asarray(q, dtype=np.float32).reshape(-1, self.model.dof)
+        return self.first_collisions(q, np.arange(len(q)), len(q)) >= 0
+
     def in_environment_collision(self, q) -> np.ndarray:
         """[N] bool: any collision link (arm or gripper) touches the environment at configurations q [N, dof]."""
         q = torch.as_tensor(np.asarray(q), device=self.model.device, dtype=self.model.dtype).reshape(-1, self.model.dof)

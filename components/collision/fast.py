@@ -382,14 +382,9 @@ class FastCollisionChecker:
             self._add_exact_stats()
         return first
 
-    def path_first_collision(self, q_waypoints) -> int:
-        q_waypoints = np.asarray(q_waypoints, dtype=np.float32).reshape(-1, self.model.dof)
-        return int(self.first_collisions(q_waypoints, np.zeros(len(q_waypoints), dtype=np.int64), 1)[0])
-
-    def in_collision(self, q) -> np.ndarray:
-        """[N] bool: the whole robot at configurations q [N, dof] touches the environment or itself."""
-        q = np.asarray(q, dtype=np.float32).reshape(-1, self.model.dof)
-        return self.first_collisions(q, np.arange(len(q)), len(q)) >= 0
+    # Both are written on top of first_collisions: the exact checker's own, run with this one's.
+    path_first_collision = RobotCollisionChecker.path_first_collision
+    in_collision = RobotCollisionChecker.in_collision
 
     def _add_exact_stats(self) -> None:
         s = self.exact.stats
@@ -398,9 +393,3 @@ class FastCollisionChecker:
         self.stats.fcl_calls += s.fcl_calls
         self.stats.broad_seconds += s.broad_seconds
         self.stats.narrow_seconds += s.narrow_seconds
-
-
-def robot_in_collision(checker, q) -> np.ndarray:
-    """[N] bool, whole robot vs environment and self at configurations q, for either checker."""
-    q = np.asarray(q, dtype=np.float32).reshape(-1, checker.model.dof)
-    return checker.first_collisions(q, np.arange(len(q)), len(q)) >= 0

@@ -10,7 +10,7 @@ the checker (see RobotCollisionChecker).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import fcl
 import numpy as np
@@ -39,7 +39,8 @@ class LinkGeometry:
 
     name: str
     hull: trimesh.Trimesh = field(repr=False)  # link frame
-    fcl_object: fcl.CollisionObject = field(repr=False)
+    convex: fcl.Convex = field(repr=False)  # the hull's shape (read-only: may be shared between objects)
+    fcl_object: fcl.CollisionObject = field(repr=False)  # the shape at a pose (moved by setTransform)
     link_from_box: np.ndarray = field(repr=False)  # [4, 4] oriented bounding box of the hull
     box_half_extents: np.ndarray = field(repr=False)  # [3]
     probe_point: np.ndarray = field(repr=False)  # [3] a hull vertex, link frame (containment test)
@@ -48,17 +49,19 @@ class LinkGeometry:
     def from_mesh(cls, name: str, mesh: trimesh.Trimesh) -> "LinkGeometry":
         hull = mesh.convex_hull
         obb = hull.bounding_box_oriented
+        convex = fcl_convex(hull)
         return cls(
             name=name,
             hull=hull,
-            fcl_object=fcl.CollisionObject(fcl_convex(hull), fcl.Transform()),
+            convex=convex,
+            fcl_object=fcl.CollisionObject(convex, fcl.Transform()),
             link_from_box=np.asarray(obb.primitive.transform, dtype=np.float64),
             box_half_extents=np.asarray(obb.primitive.extents, dtype=np.float64) / 2,
             probe_point=np.asarray(hull.vertices[0], dtype=np.float64),
         )
 
 
-_LINK_GEOMETRY: dict[tuple, list[tuple]] = {}  # per robot: (name, hull, convex, box, half extents, probe)
+_LINK_GEOMETRY: dict[tuple, list[LinkGeometry]] = {}  # per robot
 
 
 def robot_link_geometry(model) -> list[LinkGeometry]:
@@ -68,13 +71,8 @@ def robot_link_geometry(model) -> list[LinkGeometry]:
     key = (model.urdf.sha256, model.spec.finger_opening, tuple(model.collision_links))
     if key not in _LINK_GEOMETRY:
         meshes = model.link_collision_meshes()
-        parts = []
-        for name in model.collision_links:
-            g = LinkGeometry.from_mesh(name, meshes[name])
-            parts.append((name, g.hull, fcl_convex(g.hull), g.link_from_box, g.box_half_extents, g.probe_point))
-        _LINK_GEOMETRY[key] = parts
-    return [LinkGeometry(name, hull, fcl.CollisionObject(convex, fcl.Transform()), box, half, probe)
-            for name, hull, convex, box, half, probe in _LINK_GEOMETRY[key]]
+        _LINK_GEOMETRY[key] = [LinkGeometry.from_mesh(name, meshes[name]) for name in model.collision_links]
+    return [replace(g, fcl_object=fcl.CollisionObject(g.convex, fcl.Transform())) for g in _LINK_GEOMETRY[key]]
 
 
 def world_aabbs(world_from_link: np.ndarray, links: list[LinkGeometry]) -> tuple[np.ndarray, np.ndarray]:

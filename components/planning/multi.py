@@ -76,7 +76,7 @@ def ik_any_free_plan_check(checker, q_cands, ok_cands, gripper_in_collision) -> 
         if rows.size == 0:
             continue
         q = q_cands[rows, j]
-        hit = checker.first_collisions(q, np.arange(rows.size), rows.size) >= 0
+        hit = checker.in_collision(q)
         checked += rows.size
         free[rows[~hit]] = True
         solution[rows[~hit]] = j
