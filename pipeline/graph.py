@@ -9,8 +9,8 @@ from pipeline.keys import content_key
 from pipeline.stage import STAGES, Stage, select
 
 SPLITS = ("train", "test")
-# Roles of scenes: validation scenes come from the train split (train-split objects), after the training
-# scenes, so that they never overlap a training scene of the same run.
+# Roles of scenes: validation scenes belong to the train split (indices after the training scenes, so they
+# never overlap a training scene of the same run) but draw their objects from the corpus's own val pool.
 ROLES = ("train", "val", "test")
 
 
@@ -97,7 +97,7 @@ def build_tasks(config: dict) -> list[Task]:
         for stage in per_scene:  # a topological order (registration order unless optional inputs say otherwise)
             params = stage_params(stage, slot_config)
             if not stage.inputs:  # a root stage: the scene's identity is part of its params
-                params = {**params, "split": slot.split, "index": slot.index}
+                params = {**params, "split": slot.split, "index": slot.index, "role": slot.role}
             inputs = {}
             for name in stage.active_inputs(params):
                 if (name, slot.split, slot.position) not in by_scene:

@@ -104,7 +104,7 @@ _LABEL_IMPORTS = ("torch", "trimesh", "fcl", "scipy.spatial", "pytorch_kinematic
                   "components.robot.ik", "components.collision.fast", "components.planning")
 
 
-@register("scene", "1", reads=("environment", "corpus", "robot", "camera", "scene.n_objects", "seed"),
+@register("scene", "2", reads=("environment", "corpus", "robot", "camera", "scene.n_objects", "seed"),
           imports=("trimesh", "fcl", "components.corpus", "components.world"))
 def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.corpus import Corpus
@@ -113,17 +113,28 @@ def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
 
     corpus = Corpus.from_config(params["corpus"])
     seed = scene_seed(params["seed"], params["split"], params["index"])
-    geometry = sample_scene(params["environment"], corpus, params["scene.n_objects"], params["split"], seed)
+    # Validation scenes (role "val", split "train") draw objects from the corpus's val pool where it has one,
+    # so that a threshold calibrated on them meets objects it never saw, as the test scenes do.
+    role = params.get("role", params["split"])
+    pool = "val" if role == "val" and corpus.has_val_pool else params["split"]
+    geometry = sample_scene(params["environment"], corpus, params["scene.n_objects"], pool, seed)
     camera = camera_from_config(params["camera"])
+    reference = geometry.reference_obstacle_arrays()
     arrays = {"object_poses": np.stack([o.world_from_object for o in geometry.objects]).astype(np.float64),
               "obstacle/vertices": geometry.obstacle_vertices.astype(np.float32),
-              "obstacle/faces": geometry.obstacle_faces.astype(np.int32)}
+              "obstacle/faces": geometry.obstacle_faces.astype(np.int32),
+              # The environment at its nominal setting, without distractors: reference labels use it.
+              "reference_obstacle/vertices": reference[0].astype(np.float32),
+              "reference_obstacle/faces": reference[1].astype(np.int32)}
     for i, obj in enumerate(geometry.objects):
         arrays[f"meshes/{i}/vertices"] = obj.vertices.astype(np.float32)
         arrays[f"meshes/{i}/faces"] = obj.faces.astype(np.int32)
     attrs = {"environment": geometry.environment, "camera": camera.to_dict(),
              "robot": RobotSpec.from_config(params["robot"]).to_attrs(),
-             "objects": [{"id": o.id, "class": o.cls, "split": o.split} for o in geometry.objects],
+             # `split` is the scene's (train for validation scenes); `pool` the corpus pool the object came from
+             "objects": [{"id": o.id, "class": o.cls, "split": params["split"], "pool": o.split}
+                         for o in geometry.objects],
+             "role": role,
              "seed": seed,
              # real-mesh corpora with corpus.skip_bad=true: the files skipped (path, reason)
              "corpus_skipped": [{"path": path, "reason": reason} for path, reason in corpus.skipped]}

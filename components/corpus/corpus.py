@@ -27,7 +27,9 @@ import trimesh
 
 from components.corpus.registry import ObjectClass, make_object_class
 
-SPLITS = ("train", "test")
+# Object pools: every instance belongs to one. Validation scenes draw from "val" (when the corpus has a
+# val_fraction), so a threshold calibrated on them is calibrated on objects never trained or tested on.
+SPLITS = ("train", "val", "test")
 # Named corpora and their default classes.
 CORPUS_PRESETS: dict[str, tuple[str, ...]] = {"mugs_bowls": ("mug", "bowl"),
                                                "mugs_bowls_bottles": ("mug", "bowl", "bottle")}
@@ -38,7 +40,7 @@ class CorpusInstance:
     id: str  # e.g. "mug_007"
     cls: str  # class name, e.g. "mug"
     index: int  # index within its class
-    split: str  # "train" | "test"
+    split: str  # "train" | "val" | "test"
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,7 @@ class CorpusConfig:
     instances_per_class: int | None  # None: every instance a (file-backed) class has
     test_fraction: float
     seed: int
+    val_fraction: float = 0.0  # share of instances per class in the val pool (0: none, validation uses train)
     loader: str | None = None  # "shapenet" | "3dnet" for real-mesh corpora
     loader_options: dict = field(default_factory=dict)
 
@@ -105,11 +108,16 @@ class CorpusConfig:
         if isinstance(test_fraction, bool) or not isinstance(test_fraction, (int, float)) \
                 or not 0.0 < float(test_fraction) < 1.0:
             raise ValueError(f"corpus.test_fraction must be a number in (0, 1), got {test_fraction!r}")
+        val_fraction = cfg.get("val_fraction", 0.0)
+        if isinstance(val_fraction, bool) or not isinstance(val_fraction, (int, float)) \
+                or not 0.0 <= float(val_fraction) < 1.0 or float(val_fraction) + float(test_fraction) >= 1.0:
+            raise ValueError(f"corpus.val_fraction must be a number in [0, 1) with val_fraction + test_fraction < 1, "
+                             f"got {val_fraction!r} (test_fraction {test_fraction!r})")
         seed = cfg.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise ValueError(f"corpus.seed must be an integer, got {seed!r}")
-        return cls(name, tuple(entries), None if n is None else int(n), float(test_fraction), int(seed), loader,
-                   loader_options)
+        return cls(name, tuple(entries), None if n is None else int(n), float(test_fraction), int(seed),
+                   val_fraction=float(val_fraction), loader=loader, loader_options=loader_options)
 
 
 def _stable_unit(*parts) -> float:
@@ -147,15 +155,20 @@ class Corpus:
             width = max(3, len(str(n - 1)))
             # Exactly round(test_fraction * n) test instances per class (at least 1, at most n - 1), chosen
             # by ranking a hash of (seed, class, index or file key): deterministic, independent of other classes.
+            # The val pool takes the next round(val_fraction * n) of the same ranking (at least 1 when
+            # val_fraction > 0, leaving at least 1 train instance), so the test pool is the same with or without it.
             n_test = min(max(int(round(config.test_fraction * n)), 1), n - 1)
+            n_val = 0 if config.val_fraction == 0 else min(max(int(round(config.val_fraction * n)), 1), n - 1 - n_test)
             split_keys = object_class.instance_keys[:n] if object_class.instance_keys is not None else range(n)
             keys = np.array([_stable_unit("reachfcn/corpus/split", config.seed, name, k) for k in split_keys])
-            is_test = np.zeros(n, dtype=bool)
-            is_test[np.argsort(keys, kind="stable")[:n_test]] = True
+            pool = np.full(n, "train", dtype=object)
+            ranked = np.argsort(keys, kind="stable")
+            pool[ranked[:n_test]] = "test"
+            pool[ranked[n_test:n_test + n_val]] = "val"
             for split in SPLITS:
                 self._by_split[split][name] = []
             for i in range(n):
-                instance = CorpusInstance(f"{name}_{i:0{width}d}", name, i, "test" if is_test[i] else "train")
+                instance = CorpusInstance(f"{name}_{i:0{width}d}", name, i, str(pool[i]))
                 self._by_split[instance.split][name].append(instance)
                 self._by_id[instance.id] = instance
         self._arrays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -171,6 +184,12 @@ class Corpus:
     @property
     def class_names(self) -> list[str]:
         return list(self.classes)
+
+    @property
+    def has_val_pool(self) -> bool:
+        """Whether validation scenes have objects of their own: corpus.val_fraction > 0 and every class has
+        at least one val instance (a class of 2 instances has none: its instances go to train and test)."""
+        return all(self._by_split["val"][name] for name in self.classes)
 
     def _check_split(self, split: str) -> None:
         if split not in SPLITS:
@@ -223,5 +242,8 @@ class Corpus:
         out = []
         for c, u in zip(class_index, unit):
             pool = self._by_split[split][names[c]]
+            if not pool:
+                raise ValueError(f"corpus {self.name!r}: class {names[c]!r} has no {split!r} instances "
+                                 f"(corpus.instances_per_class / corpus.val_fraction / corpus.test_fraction)")
             out.append(pool[min(int(u * len(pool)), len(pool) - 1)])
         return out

@@ -16,6 +16,9 @@ import numpy as np
 from components.corpus import SPLITS, Corpus
 from components.world.scene import SceneGeometry
 
+# A scene belongs to train or test (validation scenes are train-split scenes with objects of the val pool).
+SCENE_SPLITS = ("train", "test")
+
 BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop", "box": "components.world.box"}
 
 
@@ -93,7 +96,7 @@ def sample_scene(environment_cfg: dict, corpus: Corpus, n_objects: int, split: s
 
 def scene_seed(experiment_seed: int, split: str, index: int) -> int:
     """Stable seed in [0, 2**63) for scene `index` of `split` (sha256; Python's hash() is salted)."""
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    if split not in SCENE_SPLITS:
+        raise ValueError(f"split must be one of {SCENE_SPLITS}, got {split!r}")
     digest = hashlib.sha256(f"reachfcn/scene/{int(experiment_seed)}/{split}/{int(index)}".encode()).digest()
     return int.from_bytes(digest[:8], "little") >> 1

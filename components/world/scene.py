@@ -11,7 +11,7 @@ import trimesh
 class SceneObject:
     id: str  # corpus instance id
     cls: str  # object class
-    split: str  # "train" | "test"
+    split: str  # the corpus pool: "train" | "val" | "test"
     vertices: np.ndarray = field(repr=False)  # [V, 3] float32, object frame
     faces: np.ndarray = field(repr=False)  # [F, 3] int32
     world_from_object: np.ndarray = field(repr=False)  # [4, 4] float64
@@ -28,9 +28,22 @@ class SceneGeometry:
     objects: list[SceneObject]
     obstacle_vertices: np.ndarray = field(repr=False)  # [V, 3] float32, world frame
     obstacle_faces: np.ndarray = field(repr=False)  # [F, 3] int32
+    # The environment at its nominal setting without distractor obstacles (world frame); None: the obstacle
+    # itself (environments that never vary). Reference labels relabel each proposal against it.
+    reference_obstacle_vertices: np.ndarray | None = field(default=None, repr=False)  # [V', 3] float32
+    reference_obstacle_faces: np.ndarray | None = field(default=None, repr=False)  # [F', 3] int32
 
     def obstacle_mesh(self) -> trimesh.Trimesh:
         return trimesh.Trimesh(self.obstacle_vertices.astype(np.float64), self.obstacle_faces, process=False)
+
+    def reference_obstacle_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.reference_obstacle_vertices is None:
+            return self.obstacle_vertices, self.obstacle_faces
+        return self.reference_obstacle_vertices, self.reference_obstacle_faces
+
+    def reference_obstacle_mesh(self) -> trimesh.Trimesh:
+        vertices, faces = self.reference_obstacle_arrays()
+        return trimesh.Trimesh(vertices.astype(np.float64), faces, process=False)
 
     def object_meshes_world(self) -> list[trimesh.Trimesh]:
         return [o.mesh_world() for o in self.objects]

@@ -4,4 +4,5 @@ name: clutter33
 classes: null
 instances_per_class: 20
 test_fraction: 0.2
+val_fraction: 0.1  # validation scenes draw from these objects (apart from train and test): calibration on unseen objects
 seed: 0

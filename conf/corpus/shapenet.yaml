@@ -5,6 +5,7 @@ root: null  # required
 classes: [mug, bowl, bottle]
 instances_per_class: null  # null: every usable model of each class
 test_fraction: 0.2
+val_fraction: 0.1  # validation scenes draw from these objects (apart from train and test): calibration on unseen objects
 seed: 0
 skip_bad: false  # true: skip unreadable / empty / degenerate files with a warning (Corpus.skipped)
 target_size: [0.05, 0.075]  # metres: the scale_mode size of each mesh, drawn per file by a hash

@@ -62,8 +62,10 @@ def test_evaluate_threshold_touches_evaluate_only(base):
 def test_more_train_scenes_keeps_existing_scene_keys(base):
     more = _keys(["scene.n_train=8"])
     for k, v in base.items():
-        if k[0] not in ("train", "evaluate"):
+        # train position 6 was the validation scene (val-pool objects); with 8 training scenes it is one of them
+        if k[0] not in ("train", "evaluate") and not (k[1] == "train" and k[2] == 6):
             assert more[k] == v
+    assert more[("scene", "train", 6)] != base[("scene", "train", 6)]
 
 
 def test_store_root_and_executor_never_enter_keys(base):

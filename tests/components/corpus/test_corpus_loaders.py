@@ -49,7 +49,8 @@ def test_shapenet_layout_by_name_and_synset(folders):
     corpus = Corpus.from_config(corpus_cfg("shapenet", shapenet))
     assert corpus.class_names == ["mug", "bowl", "bottle"] and corpus.skipped == []
     for name in corpus.class_names:
-        assert len(corpus.instances("train", name)) == 2 and len(corpus.instances("test", name)) == 1
+        # three files: one per pool (test, val with corpus.val_fraction, train)
+            assert [len(corpus.instances(s, name)) for s in ("train", "val", "test")] == [1, 1, 1]
     _check_object_frame(corpus)
     by_id = Corpus.from_config(corpus_cfg("shapenet", shapenet, classes=[SYNSETS["mug"], "bowl"]))
     assert by_id.class_names == [SYNSETS["mug"], "bowl"]
@@ -120,7 +121,7 @@ def test_skip_bad_skips_warns_and_counts(bad_folder):
     with pytest.warns(RuntimeWarning, match="skipping bad mesh"):
         corpus = Corpus.from_config(corpus_cfg("3dnet", bad_folder, skip_bad=True))
     assert sorted(Path(p).name for p, _ in corpus.skipped) == ["empty.ply", "flat.ply", "truncated.ply"]
-    assert all(len(corpus.instances("train", c)) + len(corpus.instances("test", c)) == 3 for c in corpus.class_names)
+    assert all(sum(len(corpus.instances(s, c)) for s in ("train", "val", "test")) == 3 for c in corpus.class_names)
 
 
 def test_root_missing_or_empty_names_corpus_root(tmp_path):

@@ -164,7 +164,7 @@ def test_unknown_corpus_name_without_classes_is_refused():
 
 def test_bad_split_and_unknown_ids_are_refused(corpus):
     with pytest.raises(ValueError, match="split"):
-        corpus.instances("val")
+        corpus.instances("validation")
     with pytest.raises(ValueError, match="mug_999"):
         corpus.mesh("mug_999")
 

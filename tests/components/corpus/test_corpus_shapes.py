@@ -54,7 +54,9 @@ def test_instances_vary_within_a_class_and_are_a_function_of_the_id(clutter):
 
 def test_split_is_instance_level_and_sampling_uniform_over_classes(clutter):
     train, test = {i.id for i in clutter.instances("train")}, {i.id for i in clutter.instances("test")}
-    assert not train & test and len(train) + len(test) == 33 * 20
+    val = {i.id for i in clutter.instances("val")}
+    assert not train & test and not val & (train | test) and len(train) + len(val) + len(test) == 33 * 20
+    assert len(val) == 33 * 2  # val_fraction 0.1 of 20 per class
     for name in CLUTTER33:
         assert len(clutter.instances("test", name)) == 4
     drawn = clutter.sample("train", 33 * 300, np.random.default_rng(0))
