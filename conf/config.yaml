@@ -11,6 +11,7 @@ defaults:
   - planner: snap
   - collision: fast
   - model: vgg16_fcn
+  - baseline: none  # none | blind (depth zeroed) | context_free (1x1 convolutions only)
   - scale: cpu
   - executor: threads
 
@@ -56,6 +57,8 @@ train:
 evaluate:
   threshold: 0.5
   target_safety: 0.95  # calibrated threshold: the validation scenes pick the lowest threshold reaching it
+  min_predicted: 50  # a calibrated threshold predicts at least this many validation proposals reachable
+  confidence_z: 1.645  # ... and the one-sided 95% Wilson lower bound of its validation safety reaches the target
 
 progress: true
 

@@ -95,6 +95,8 @@ def build_tasks(config: dict) -> list[Task]:
     for slot in slots:
         slot_config = {**config, "environment": slot.environment}
         for stage in per_scene:  # a topological order (registration order unless optional inputs say otherwise)
+            if stage.roles is not None and slot.role not in stage.roles:
+                continue
             params = stage_params(stage, slot_config)
             if not stage.inputs:  # a root stage: the scene's identity is part of its params
                 params = {**params, "split": slot.split, "index": slot.index, "role": slot.role}
@@ -118,6 +120,9 @@ def build_tasks(config: dict) -> list[Task]:
             if "@" in name:
                 source, role = name.split("@")
                 for slot in by_role[role]:
+                    if (source, slot.split, slot.position) not in by_scene:
+                        raise ValueError(f"stage {stage.name!r} reads {name!r}, but {source!r} does not run for "
+                                         f"{role} scenes")
                     dep = by_scene[(source, slot.split, slot.position)]
                     inputs[f"{source}@{role}/{slot.position:05d}"] = (dep.stage, dep.key)
             else:

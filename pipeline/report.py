@@ -25,7 +25,14 @@ SEED = {
 }
 # Rows with no figure of their own in the seed's table, and the row they are compared with.
 ORDER = ["tabletop_mugs", "tabletop_mugs_blind", "tabletop_mugs_untargeted", "box_mugs", "mixed_mugs",
-         "tabletop_bottles", "tabletop_bottles_anyfree", "tabletop_3dnet"]
+         "tabletop_bottles", "tabletop_bottles_anyfree", "tabletop_3dnet", "varied_tabletop", "varied_box"]
+# Model variants of a row: the full models and the two baselines they must beat.
+VARIANTS = ("fcn", "fcn_pixel", "context_free", "blind")
+BASELINES = ("context_free", "blind")
+VARIANT_NAMES = {"fcn": "VGG16-FCN (the seed's)", "fcn_pixel": "VGG16-FCN + pixel path",
+                 "context_free": "context-free (1x1 convs)", "blind": "depth blanked"}
+# A verdict needs the full model this far (accuracy points) above always predicting the majority class.
+MAJORITY_MARGIN = 5.0
 FIGURES = {"tabletop_mugs": "Fig. 4", "box_mugs": "Fig. 5", "tabletop_bottles": "Fig. 7", "tabletop_3dnet": "Fig. 8"}
 
 
@@ -71,12 +78,24 @@ def summarise(manifest_path: Path) -> dict | None:
     counts = {role: sum(1 for t in tasks if t["stage"] == "scene" and t.get("role", t.get("split")) == role)
               for role in ("train", "val", "test")}
     camera = config.get("camera", {})
+    model = config.get("model") or {}
+    blank_depth = bool(model.get("blank_depth", False))
+    if blank_depth:
+        variant = "blind"
+    elif model.get("arch") == "pixel_mlp":
+        variant = "context_free"
+    else:
+        variant = "fcn_pixel" if model.get("pixel_path") else "fcn"
+    experiment = manifest.get("name") or config.get("name")
+    corpus = config.get("corpus") or {}
     return {
+        "variant": variant, "base": experiment.removesuffix("_blind") if blank_depth else experiment,
+        "corpus": corpus.get("name"), "real_meshes": bool(corpus.get("root")),
         "manifest": str(manifest_path), "run_dir": str(manifest_path.parent),
-        "experiment": manifest.get("name") or config.get("name"),
+        "experiment": experiment,
         "noise": (config.get("noise") or {}).get("name", "none"),
         "planner": (config.get("planner") or {}).get("name"),
-        "blank_depth": bool((config.get("model") or {}).get("blank_depth", False)),
+        "blank_depth": blank_depth,
         "image": f"{camera.get('width')}x{camera.get('height')}", "width": (config.get("model") or {}).get("width"),
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
         "label_noise": float(np.mean(label_noise)) if label_noise else None,
@@ -84,20 +103,79 @@ def summarise(manifest_path: Path) -> dict | None:
     }
 
 
-def _verdict(row: dict) -> str:
+def _seed_verdict(row: dict) -> tuple[str, bool | None]:
+    """(text, beats) of the row against the seed's published accuracy and safety alone."""
     if row["experiment"].endswith("_untargeted"):  # an ablation: lower than the targeted row is the point
-        return "ablation: compare with the targeted row"
-    seed = SEED.get(row["experiment"], {}).get(row["noise"])
+        return "ablation: compare with the targeted row", None
+    seed = SEED.get(row["base"] if "base" in row else row["experiment"], {}).get(row["noise"])
     if seed is None:
-        return "no seed figure"
+        return "no seed figure", None
     accuracy, safety = 100 * row["metrics"]["accuracy"], row["metrics"]["safety"]
     safety = None if safety is None else 100 * safety
     beats_acc = accuracy > seed[0]
     beats_safety = seed[1] is None or (safety is not None and safety > seed[1])
     if beats_acc and beats_safety:
-        return "beats the seed"
+        return "beats the seed", True
     missed = [n for n, ok in (("accuracy", beats_acc), ("safety", beats_safety)) if not ok]
-    return "below the seed on " + " and ".join(missed)
+    return "below the seed on " + " and ".join(missed), False
+
+
+def _dependent(row: dict | None) -> dict | None:
+    return None if row is None else row["metrics"].get("scene_dependent")
+
+
+def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]]:
+    """What a verdict needs beyond the seed's figures, each (what, holds; None = not measured): the full
+    model beats its context-free and its blanked baseline on the scene-dependent proposals and clears
+    the majority class by MAJORITY_MARGIN points."""
+    checks = []
+    mine = _dependent(row)
+    for variant in BASELINES:
+        other = find_variant(rows, row, variant)
+        theirs = _dependent(other)
+        what = f"beats the {VARIANT_NAMES[variant]} baseline on scene-dependent proposals"
+        if mine is None or theirs is None or mine.get("accuracy") is None or theirs.get("accuracy") is None:
+            checks.append((what + (" (no such run)" if other is None else " (no scene-dependent proposals)"), None))
+        else:
+            checks.append((what + f" ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])})",
+                           mine["accuracy"] > theirs["accuracy"]))
+    majority = (row["metrics"].get("majority") or {}).get("accuracy")
+    if majority is None:
+        checks.append(("clears the majority class", None))
+    else:
+        margin = 100 * (row["metrics"]["accuracy"] - majority)
+        checks.append((f"clears the majority class by >= {MAJORITY_MARGIN:.0f} points ({margin:+.1f})",
+                       margin >= MAJORITY_MARGIN))
+    return checks
+
+
+def _verdict(row: dict, rows: list[dict] | None = None) -> str:
+    """The seed comparison, and, for a full model, whether its baselines let the claim stand."""
+    text, beats = _seed_verdict(row)
+    if row.get("variant") in BASELINES:
+        return "baseline"
+    if rows is None:
+        return text
+    checks = baseline_checks(row, rows)
+    failed = [what for what, ok in checks if ok is False]
+    unmeasured = [what for what, ok in checks if ok is None]
+    if not failed and not unmeasured:
+        return text + "; holds against its baselines" if beats is not None else "holds against its baselines"
+    parts = []
+    if failed:
+        parts.append("fails: " + "; ".join(failed))
+    if unmeasured:
+        parts.append("unverified: " + "; ".join(unmeasured))
+    if beats:
+        text = "beats the seed's figures only"
+    return f"{text} ({'; '.join(parts)})"
+
+
+def find_variant(rows: list[dict], row: dict, variant: str) -> dict | None:
+    """The run of `row`'s experiment, noise and scene counts with another model variant."""
+    return next((r for r in rows if r.get("base", r["experiment"]) == row.get("base", row["experiment"])
+                 and r["noise"] == row["noise"] and r.get("variant") == variant
+                 and r.get("scenes") == row.get("scenes")), None)
 
 
 def _seed_train_count(text: str) -> int:
@@ -120,7 +198,11 @@ def protocol_differences(row: dict) -> list[str]:
 
 def _find(rows: list[dict], experiment: str, noise: str, blank_depth: bool = False) -> dict | None:
     return next((r for r in rows if r["experiment"] == experiment and r["noise"] == noise
-                 and r["blank_depth"] == blank_depth), None)
+                 and r["blank_depth"] == blank_depth and r.get("variant") != "context_free"), None)
+
+
+def _is_baseline(row: dict) -> bool:
+    return row["blank_depth"] or row.get("variant") in BASELINES
 
 
 def notes(rows: list[dict]) -> list[str]:
@@ -129,7 +211,7 @@ def notes(rows: list[dict]) -> list[str]:
     out = []
     reference = {noise: _find(rows, "tabletop_mugs", noise) for noise in ("none", "kinect")}
     for r in rows:
-        if r["blank_depth"] or not _verdict(r).startswith("below"):
+        if _is_baseline(r) or not _verdict(r).startswith("below"):
             continue
         seed = SEED[r["experiment"]][r["noise"]]
         m = r["metrics"]
@@ -153,7 +235,7 @@ def notes(rows: list[dict]) -> list[str]:
                    f"it: {'; '.join(facts)}.")
     for r in rows:
         majority = (r["metrics"].get("majority") or {}).get("accuracy")
-        if r["blank_depth"] or r["experiment"].endswith("_untargeted") or majority is None:
+        if _is_baseline(r) or r["experiment"].endswith("_untargeted") or majority is None:
             continue
         margin = 100 * (r["metrics"]["accuracy"] - majority)
         if margin < 5:
@@ -220,58 +302,234 @@ def prediction_figure(row: dict, out_dir: Path) -> Path | None:
     fig.suptitle(f"{row['experiment']} (noise={row['noise']}), test scene {task['scene']}: "
                  "yellow reachable, blue unreachable, purple no proposal", fontsize=9)
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"prediction_{row['experiment']}_{row['noise']}{'_blind' if row['blank_depth'] else ''}.png"
+    path = out_dir / (f"prediction_{row['experiment']}_{row.get('variant', 'fcn')}_{row['noise']}"
+                      f"_{row['scenes']['train']}.png")
     fig.savefig(path)
     plt.close(fig)
     return path
 
 
+def _scene_counts(row: dict) -> str:
+    s = row["scenes"]
+    return f"{s['train']}/{s['val']}/{s['test']}"
+
+
+def _dep_txt(row: dict | None, key: str = "accuracy") -> str:
+    dep = _dependent(row)
+    return "n/a" if dep is None else _pct(dep.get(key))
+
+
+def _gain(a, b) -> str:
+    return "n/a" if a is None or b is None else f"{100 * (a - b):+.1f}"
+
+
+def _sort_key(r: dict):
+    base = r.get("base", r["experiment"])
+    return (ORDER.index(base) if base in ORDER else 99, base, r["noise"] != "none", r["noise"],
+            r["scenes"]["train"], VARIANTS.index(r.get("variant", "fcn")), r["experiment"])
+
+
+def main_table(rows: list[dict]) -> list[str]:
+    lines = ["| experiment | model | noise | planner | train/val/test scenes | image, width, epochs | test proposals | "
+             "accuracy | safety | seed acc / safety | verdict | recall | AUROC | AP | majority acc | label noise |",
+             "|---|---|---|---|---|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        m = r["metrics"]
+        seed = SEED.get(r.get("base", r["experiment"]), {}).get(r["noise"])
+        seed_txt = "n/a" if seed is None else f"{seed[0]:.1f} / {'n/a' if seed[1] is None else f'{seed[1]:.1f}'}"
+        lines.append(
+            f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+            f"{r['planner']} | {_scene_counts(r)} | {r['image']}, {r['width']}, {r['epochs']} | {m['n_proposals']} | "
+            f"{_pct(m['accuracy'])} | {_pct(m['safety'])} | {seed_txt} | {_verdict(r, rows)} | {_pct(m.get('recall'))} | "
+            f"{_pct(m.get('auroc'))} | {_pct(m.get('average_precision'))} | "
+            f"{_pct((m.get('majority') or {}).get('accuracy'))} | {_pct(r['label_noise'])} |")
+    return lines
+
+
+def image_table(rows: list[dict]) -> list[str]:
+    """Per full model: the scene-dependent subset, its baselines on it and overall, and the gains."""
+    lines = ["| experiment | model | noise | train scenes | scene-dependent test proposals | accuracy: all / scene-dep. / rest | "
+             "context-free: all / scene-dep. | blanked: all / scene-dep. | context gain (scene-dep.) | "
+             "image gain: all / scene-dep. | scene-blind oracle acc | majority acc |",
+             "|---|---|---|---:|---:|---|---|---|---:|---|---:|---:|"]
+    for r in rows:
+        if _is_baseline(r) or r["experiment"].endswith("_untargeted"):
+            continue
+        m = r["metrics"]
+        dep = _dependent(r)
+        if dep is None:
+            continue
+        cf, blind = find_variant(rows, r, "context_free"), find_variant(rows, r, "blind")
+        rest = m.get("scene_independent") or {}
+        cf_txt = "no run" if cf is None else f"{_pct(cf['metrics']['accuracy'])} / {_dep_txt(cf)}"
+        blind_txt = "no run" if blind is None else f"{_pct(blind['metrics']['accuracy'])} / {_dep_txt(blind)}"
+        context_gain = _gain(dep.get("accuracy"), _dependent(cf).get("accuracy") if _dependent(cf) else None)
+        image_all = _gain(m["accuracy"], blind["metrics"]["accuracy"] if blind else None)
+        image_dep = _gain(dep.get("accuracy"), _dependent(blind).get("accuracy") if _dependent(blind) else None)
+        lines.append(
+            f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+            f"{r['scenes']['train']} | {dep['n_proposals']} ({_pct(dep.get('share'))}%) | {_pct(m['accuracy'])} / "
+            f"{_pct(dep.get('accuracy'))} / {_pct(rest.get('accuracy'))} | {cf_txt} | {blind_txt} | {context_gain} | "
+            f"{image_all} / {image_dep} | {_pct((m.get('oracle') or {}).get('accuracy'))} | "
+            f"{_pct((m.get('majority') or {}).get('accuracy'))} |")
+    return lines
+
+
+def reason_table(rows: list[dict]) -> list[str]:
+    lines = ["| experiment | model | noise | train scenes | reachable | no IK | gripper in collision | path in collision |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        by = r["metrics"].get("by_reason")
+        if not by:
+            continue
+        cells = [f"{_pct(by[k]['accuracy'])} (n {by[k]['n']})" for k in ("reachable", "no_ik", "gripper", "path")]
+        lines.append(f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+                     f"{r['scenes']['train']} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def calibration_table(rows: list[dict]) -> list[str]:
+    lines = ["| experiment | model | noise | train scenes | target safety | threshold (rule) | validation safety | "
+             "test safety | test recall |", "|---|---|---|---:|---:|---|---:|---:|---:|"]
+    for r in rows:
+        cal = r["metrics"].get("calibrated")
+        if not cal:
+            continue
+        rule = f"min {cal.get('min_predicted', 1)} predicted, Wilson z {cal.get('confidence_z', 0.0)}"
+        threshold = "none reaches it" if cal.get("threshold") is None else f"p >= {cal['threshold']:.3f}"
+        lines.append(f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+                     f"{r['scenes']['train']} | {_pct(cal.get('target_safety'))} | {threshold} ({rule}) | "
+                     f"{_pct(cal.get('validation_safety'))} | {_pct(cal.get('test_safety'))} | "
+                     f"{_pct(cal.get('test_recall'))} |")
+    return lines
+
+
+def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:
+    """(base, noise, variant) -> rows over >= 2 training-set sizes, by size."""
+    curves: dict[tuple, dict[int, dict]] = {}
+    for r in rows:
+        curves.setdefault((r.get("base", r["experiment"]), r["noise"], r.get("variant")), {})[r["scenes"]["train"]] = r
+    return {k: [v[n] for n in sorted(v)] for k, v in curves.items() if len(v) >= 2}
+
+
+def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> list[str]:
+    curves = learning_curves(rows)
+    if not curves:
+        return []
+    sizes = sorted({r["scenes"]["train"] for c in curves.values() for r in c})
+    lines = ["## Learning curve (test accuracy %, overall / scene-dependent, by training scenes)", "",
+             "| experiment | noise | model | " + " | ".join(str(n) for n in sizes) + " |",
+             "|---|---|---|" + "---:|" * len(sizes)]
+    for (base, noise, variant), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
+                                                                                   VARIANTS.index(kv[0][2]))):
+        by_size = {r["scenes"]["train"]: r for r in curve}
+        cells = [("" if n not in by_size else f"{_pct(by_size[n]['metrics']['accuracy'])} / {_dep_txt(by_size[n])}")
+                 for n in sizes]
+        lines.append(f"| {base} | {noise} | {VARIANT_NAMES.get(variant, variant)} | " + " | ".join(cells) + " |")
+    try:
+        from components.evaluate.figures import _pyplot
+
+        plt = _pyplot()
+        bases = sorted({k[0] for k in curves})
+        fig, axes = plt.subplots(1, len(bases), figsize=(5.5 * len(bases), 3.8), dpi=100, squeeze=False)
+        for ax, base in zip(axes[0], bases):
+            for (b, noise, variant), curve in curves.items():
+                if b != base:
+                    continue
+                n = [r["scenes"]["train"] for r in curve]
+                ax.plot(n, [100 * r["metrics"]["accuracy"] for r in curve], "o-",
+                        label=f"{VARIANT_NAMES.get(variant, variant)}, {noise}")
+                dep = [(_dependent(r) or {}).get("accuracy") for r in curve]
+                if all(d is not None for d in dep):
+                    ax.plot(n, [100 * d for d in dep], "s--", label=f"... scene-dependent")
+            ax.set_xscale("log")
+            ax.set_xlabel("training scenes")
+            ax.set_ylabel("test accuracy %")
+            ax.set_title(base)
+            ax.legend(fontsize=7)
+        figures_dir.mkdir(parents=True, exist_ok=True)
+        path = figures_dir / "learning_curve.png"
+        fig.tight_layout()
+        fig.savefig(path)
+        plt.close(fig)
+        rel = path.relative_to(out.parent) if path.is_relative_to(out.parent) else path
+        lines += ["", f"![learning curve]({rel})"]
+    except ImportError:  # matplotlib is a dependency; a broken install only loses the picture
+        pass
+    return lines + [""]
+
+
+def protocol_notes(rows: list[dict]) -> list[str]:
+    """How every row's protocol differs from the seed's, beyond the per-row scene counts."""
+    out = ["- Robot: the Franka Panda of pybullet_data (the seed: ABB YuMi); planner: the snap planner on FCL and "
+           "pybullet (the seed: OpenRAVE); depth from pybullet's renderer (the seed: Blender).",
+           "- Objects: procedural meshes (trimesh) in place of ShapeNet; validation scenes use objects of their own, "
+           "apart from the train and test objects (corpus.val_fraction)."]
+    if any(r.get("base") == "tabletop_3dnet" and not r.get("real_meshes") for r in rows):
+        out.append("- tabletop_3dnet is the procedural 33-class stand-in (corpus clutter33) for 3DNet: no real 3DNet "
+                   "meshes were used.")
+    images = sorted({r["image"] for r in rows})
+    widths = sorted({str(r["width"]) for r in rows})
+    out.append(f"- Images {', '.join(images)} (the seed: 640x480); network width {', '.join(widths)} of VGG16's channels "
+               "(the seed: 1.0).")
+    trains = sorted({r["scenes"]["train"] for r in rows})
+    out.append(f"- Training scenes per run: {', '.join(map(str, trains))} (the seed: about 1000-1500).")
+    if any(r.get("base", "").startswith("varied_") for r in rows):
+        out.append("- varied_* rows are this project's protocol, not the seed's: the environment varies per scene and "
+                   "distractor obstacles stand among the targets (docs/worlds.md); they have no seed figure.")
+    return out
+
+
 def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list[str]) -> str:
-    rows = sorted(rows, key=lambda r: (ORDER.index(r["experiment"]) if r["experiment"] in ORDER else 99,
-                                       r["experiment"], r["blank_depth"], r["noise"] != "none", r["noise"]))
+    rows = sorted(rows, key=_sort_key)
     lines = ["# Results", "",
              f"Generated by `python -m pipeline.report` from {len(rows)} run manifests on {date.today().isoformat()}; "
              "do not edit by hand. Accuracy and safety (precision of \"reachable\") in %, p rounded at 0.5 on "
              "proposal pixels of the test scenes, beside the seed's figures.", ""]
     if commands:
         lines += ["Produced with:", "", "```bash", *commands, "```", ""]
-    lines += ["| experiment | noise | planner | train/val/test scenes | image, width, epochs | test proposals | "
-              "accuracy | safety | seed acc / safety | verdict | recall | AUROC | AP | recall @ safety 0.95 "
-              "(test safety) | majority acc | label noise |",
-              "|---|---|---|---|---|---:|---:|---:|---|---|---:|---:|---:|---|---:|---:|"]
-    for r in rows:
-        m = r["metrics"]
-        seed = SEED.get(r["experiment"], {}).get(r["noise"])
-        seed_txt = "n/a" if seed is None else f"{seed[0]:.1f} / {'n/a' if seed[1] is None else f'{seed[1]:.1f}'}"
-        cal = m.get("calibrated") or {}
-        cal_txt = ("n/a" if cal.get("threshold") is None
-                   else f"{_pct(cal.get('test_recall'))} ({_pct(cal.get('test_safety'))}) at p >= {cal['threshold']:.2f}")
-        name = r["experiment"] + (" (depth blanked)" if r["blank_depth"] else "")
-        verdict = "baseline" if r["blank_depth"] else _verdict(r)
-        s = r["scenes"]
-        lines.append(
-            f"| {name} | {r['noise']} | {r['planner']} | {s['train']}/{s['val']}/{s['test']} | {r['image']}, "
-            f"{r['width']}, {r['epochs']} | {m['n_proposals']} | {_pct(m['accuracy'])} | {_pct(m['safety'])} | "
-            f"{seed_txt} | {verdict} | {_pct(m.get('recall'))} | {_pct(m.get('auroc'))} | "
-            f"{_pct(m.get('average_precision'))} | {cal_txt} | {_pct((m.get('majority') or {}).get('accuracy'))} | "
-            f"{_pct(r['label_noise'])} |")
-    lines += ["", "Label noise: the share of test proposals whose label disagrees with the majority of their "
+    lines += main_table(rows)
+    lines += ["", f"A verdict \"beats the seed\" stands only where the full model also beats its context-free and its "
+              f"depth-blanked baseline on the scene-dependent test proposals and clears the majority class by "
+              f"{MAJORITY_MARGIN:.0f} points; otherwise the verdict says which of these fails or was not measured. "
+              "Label noise: the share of test proposals whose label disagrees with the majority of their "
               "neighbouring proposals (plan_check's `label_noise`). Majority: always predicting the training set's "
-              "majority class. Recall @ safety 0.95: the threshold is chosen on the validation scenes as the lowest "
-              "that keeps validation safety >= 0.95, then applied to the test scenes.", ""]
+              "majority class.", "", "Protocol differences from the seed:", "", *protocol_notes(rows), ""]
+    image = image_table(rows)
+    if len(image) > 2:
+        lines += ["## What the image adds", "",
+                  "Scene-dependent: test proposals whose label changes when they are labelled again with their own "
+                  "object alone in the environment's nominal setting (same IK solutions, same planner; the `reference` "
+                  "stage). Only the rest of the scene decides them. Context-free: the same 8 inputs at the proposal's "
+                  "own pixel (1x1 convolutions), trained the same way. Blanked: the same model with depth zeroed (it "
+                  "still sees the proposal channels, which outline every object). Scene-blind oracle: predicting each "
+                  "proposal's object-alone label (wrong on every scene-dependent proposal by construction). Gains in "
+                  "accuracy points.", "", *image, ""]
+    reasons = reason_table(rows)
+    if len(reasons) > 2:
+        lines += ["## Accuracy by label reason (%)", "", *reasons, ""]
+    calibration = calibration_table(rows)
+    if len(calibration) > 2:
+        lines += ["## Safety calibrated on unseen objects", "",
+                  "The validation scenes (objects apart from the train and test objects) choose the lowest threshold "
+                  "whose validation safety holds at the target, predicting at least the stated number of proposals, "
+                  "with the Wilson lower bound of that safety at the target; the test scenes show what it reaches.",
+                  "", *calibration, ""]
+    lines += learning_curve_section(rows, out, figures_dir)
     remarks = notes(rows)
     if remarks:
         lines += ["## Notes (generated from the rows above)", "", *remarks, ""]
     figure_lines = []
     for r in rows:
-        if r["blank_depth"]:
+        if _is_baseline(r):
             continue
         path = prediction_figure(r, figures_dir)
         if path is not None:
             label = FIGURES.get(r["experiment"], "")
             rel = path.relative_to(out.parent) if path.is_relative_to(out.parent) else path
             suffix = f" (the seed's {label})" if label else ""
-            figure_lines += [f"### {r['experiment']}, noise={r['noise']}{suffix}",
+            figure_lines += [f"### {r['experiment']}, {VARIANT_NAMES.get(r.get('variant'))}, noise={r['noise']}, "
+                             f"{r['scenes']['train']} training scenes{suffix}",
                              "", f"![prediction beside ground truth]({rel})", ""]
     if figure_lines:
         lines += ["## Prediction beside ground truth", "", *figure_lines]

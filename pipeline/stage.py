@@ -51,6 +51,9 @@ class Stage:
     # modules the stage function imports lazily: imported once per worker before any task runs, so that
     # import time is not counted in (and does not skew) the first task's seconds
     imports: tuple[str, ...] = ()
+    # per-scene stages: the scene roles it runs for (None: every scene), e.g. a measurement that only
+    # evaluation needs runs for the val and test scenes alone
+    roles: tuple[str, ...] | None = None
 
     def active_inputs(self, params: dict) -> tuple[str, ...]:
         """The inputs of a task with these params: the declared ones, then the optional ones that apply."""
@@ -70,7 +73,8 @@ STAGES: dict[str, Stage] = {}
 
 
 def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True,
-             optional_inputs: dict[str, Callable[[dict], bool]] | None = None, imports: tuple[str, ...] = ()):
+             optional_inputs: dict[str, Callable[[dict], bool]] | None = None, imports: tuple[str, ...] = (),
+             roles: tuple[str, ...] | None = None):
     """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
 
     Per-scene stages name other per-scene stages as inputs. Aggregate stages (per_scene=False) name
@@ -78,15 +82,17 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
     `optional_inputs` {name: predicate(params) -> bool} (per-scene stages): an input that a task has only
     where the predicate holds for its params; it then enters the task's key like any input, and it may
     name a stage registered later (tasks are ordered by their dependencies). `imports`: modules the
-    function imports lazily, preloaded by every worker before its first task (see `preload`)."""
+    function imports lazily, preloaded by every worker before its first task (see `preload`). `roles`
+    (per-scene stages): the scene roles the stage runs for; None runs it for every scene."""
 
     def wrap(fn):
         if name in STAGES:
             raise ValueError(f"stage {name!r} registered twice")
-        if optional_inputs and not per_scene:
-            raise ValueError(f"stage {name!r}: optional inputs are for per-scene stages")
+        if (optional_inputs or roles is not None) and not per_scene:
+            raise ValueError(f"stage {name!r}: optional inputs and roles are for per-scene stages")
         STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene,
-                             tuple((optional_inputs or {}).items()), tuple(imports))
+                             tuple((optional_inputs or {}).items()), tuple(imports),
+                             None if roles is None else tuple(roles))
         return fn
 
     return wrap

@@ -185,19 +185,57 @@ def _planner_reads_depth(params: dict) -> bool:
     return params["planner"]["name"] == "depth_snap"
 
 
+def _check_planner(planner: dict) -> tuple[str, dict]:
+    from components.planning import PLANNERS
+
+    planner = dict(planner)
+    name = planner.pop("name")
+    if name not in PLANNERS:
+        raise ValueError(f"planner={name!r} is not one of {', '.join(PLANNERS)}")
+    return name, planner
+
+
+def _multi_candidates(model, params: dict, ik, grasps, ctx: RunContext):
+    """ik's solution plus K more per grasp, for the multi-solution planners (seeded by the grasps' key, so
+    plan_check and reference see the same candidates)."""
+    from components.planning import candidate_solutions
+    from components.robot.ik import IKParams, solve_ik_multi
+
+    k = int(params["planner"].get("k", 8))
+    ik_params = IKParams.from_dict({**params["ik"], "seed": derive_seed("ik_multi", grasps.key) % (2**31)})
+    multi = solve_ik_multi(model, grasps["pose"], k, ik_params)
+    q_cands, ok_cands = candidate_solutions(ik["q"], ik["ok"], multi.q, multi.ok)
+    return q_cands, ok_cands, k, float(multi.seconds)
+
+
+def _checker_labels(name: str, planner: dict, checker, q_start, ik_q, ik_ok, pruned, candidates):
+    """(PlanCheckResult, attrs) of a collision-checker planner (snap, ik_any_free, snap_multi)."""
+    from components.planning import SnapParams, ik_any_free_plan_check, snap_multi_plan_check, snap_plan_check
+
+    planner = {k: v for k, v in planner.items() if k != "k"}
+    if name == "snap":
+        snap = SnapParams.from_dict(planner)
+        return snap_plan_check(checker, q_start, ik_q, ik_ok, pruned, snap), {"max_joint_step": float(snap.max_joint_step)}
+    q_cands, ok_cands = candidates
+    if name == "ik_any_free":
+        planner.pop("max_joint_step", None)  # no path: the goal configuration alone
+        if planner:
+            raise ValueError(f"ik_any_free params: unknown keys {sorted(planner)}")
+        return ik_any_free_plan_check(checker, q_cands, ok_cands, pruned), {"waypoints": 1}
+    snap = SnapParams.from_dict(planner)
+    return (snap_multi_plan_check(checker, q_start, q_cands, ok_cands, pruned, snap),
+            {"max_joint_step": float(snap.max_joint_step)})
+
+
 @register("plan_check", "2", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
           optional_inputs={"prune": lambda p: not _planner_reads_depth(p), "render": _planner_reads_depth},
           imports=_LABEL_IMPORTS)
 def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The label, by the planner `planner.name` names (components/planning); depth_snap has the render
     as an input instead of prune and reads only its depth, the scene's camera and robot, and ik."""
-    from components.planning import (PLANNERS, DepthSnapParams, SnapParams, candidate_solutions, depth_snap_plan_check,
-                                     ik_any_free_plan_check, label_noise, snap_multi_plan_check, snap_plan_check)
+    from components.planning import DepthSnapParams, depth_snap_plan_check, label_noise
 
-    planner = dict(params["planner"])
-    name = planner.pop("name")
-    if name not in PLANNERS:
-        raise ValueError(f"planner={name!r} is not one of {', '.join(PLANNERS)}")
+    name, planner = _check_planner(params["planner"])
     scene, ik = inputs["scene"], inputs["ik"]
     q_start = np.asarray(scene.attrs["robot"]["q_start"], dtype=np.float32)
     arrays, attrs = {}, {"planner": name}
@@ -211,29 +249,15 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
         checker = collision_checker(scene, ctx.device, params["collision"])
         pruned = inputs["prune"]["gripper_in_collision"]
         attrs["collision"] = params["collision"]["name"]
-        if name == "snap":
-            snap = SnapParams.from_dict(planner)
-            result = snap_plan_check(checker, q_start, ik["q"], ik["ok"], pruned, snap)
-            attrs["max_joint_step"] = float(snap.max_joint_step)
-        else:
-            from components.robot.ik import IKParams, solve_ik_multi
-
-            k = int(planner.pop("k", 8))
-            ik_params = IKParams.from_dict({**params["ik"], "seed": derive_seed("ik_multi", inputs["grasps"].key) % (2**31)})
-            multi = solve_ik_multi(checker.model, inputs["grasps"]["pose"], k, ik_params)
-            q_cands, ok_cands = candidate_solutions(ik["q"], ik["ok"], multi.q, multi.ok)
-            if name == "ik_any_free":
-                planner.pop("max_joint_step", None)  # no path: the goal configuration alone
-                if planner:
-                    raise ValueError(f"ik_any_free params: unknown keys {sorted(planner)}")
-                result = ik_any_free_plan_check(checker, q_cands, ok_cands, pruned)
-                attrs["waypoints"] = 1
-            else:
-                snap = SnapParams.from_dict(planner)
-                result = snap_multi_plan_check(checker, q_start, q_cands, ok_cands, pruned, snap)
-                attrs["max_joint_step"] = float(snap.max_joint_step)
+        candidates = None
+        if name != "snap":
+            q_cands, ok_cands, k, multi_seconds = _multi_candidates(checker.model, params, ik, inputs["grasps"], ctx)
+            candidates = (q_cands, ok_cands)
+            attrs.update(k=k, n_candidates=int(ok_cands.sum()), ik_multi_seconds=multi_seconds)
+        result, planner_attrs = _checker_labels(name, planner, checker, q_start, ik["q"], ik["ok"], pruned, candidates)
+        attrs.update(planner_attrs)
+        if result.solution is not None:
             arrays.update(solution=result.solution.astype(np.int16), q=result.q.astype(np.float32))
-            attrs.update(k=k, n_candidates=int(ok_cands.sum()), ik_multi_seconds=float(multi.seconds))
     positions = np.asarray(inputs["grasps"]["pose"])[:, :3, 3]
     attrs.update(label_noise=label_noise(positions, result.reachable, k=8), label_noise_k=8,
                  label_noise_space="tcp_position",
@@ -242,6 +266,49 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
     arrays.update(reachable=result.reachable.astype(bool), reason=result.reason.astype(np.uint8),
                   first_collision=result.first_collision.astype(np.int32), n_waypoints=result.n_waypoints.astype(np.int32))
     return StageOutput(arrays, attrs)
+
+
+@register("reference", "1", reads=("planner", "ik"), inputs=("scene", "grasps", "ik"),
+          roles=("val", "test"), imports=_LABEL_IMPORTS)
+def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    """Reference labels: each proposal labelled again by the same planner and IK solutions with its own
+    object alone in the environment's nominal setting (no other object, no distractor). A proposal whose
+    label differs from plan_check's is scene-dependent: only the rest of the scene decides it. The
+    reference label is also a baseline prediction (the scene-blind oracle). depth_snap plans on the depth
+    image, which has no object-alone version: it gets the snap planner's reference (same step). The
+    exact checker runs here whatever `collision` says (the fast one gives the same labels, and its distance
+    field does not pay for itself on one object's few proposals)."""
+    from components.collision import RobotCollisionChecker
+    from components.planning import prune_gripper
+
+    name, planner = _check_planner(params["planner"])
+    if name == "depth_snap":
+        name, planner = "snap", {"max_joint_step": planner["max_joint_step"]}
+    scene, grasps, ik = inputs["scene"], inputs["grasps"], inputs["ik"]
+    geometry = scene_geometry(scene)
+    model = robot_model(scene, ctx.device)
+    q_start = np.asarray(scene.attrs["robot"]["q_start"], dtype=np.float32)
+    poses = np.asarray(grasps["pose"], dtype=np.float64)
+    owner = np.asarray(grasps["object_index"], dtype=np.int64)
+    q, ok = np.asarray(ik["q"], dtype=np.float32), np.asarray(ik["ok"], dtype=bool)
+    m = len(owner)
+    candidates = _multi_candidates(model, params, ik, grasps, ctx) if name != "snap" else None
+    reachable = np.zeros(m, dtype=bool)
+    reason = np.zeros(m, dtype=np.uint8)
+    started = time.perf_counter()
+    reference_mesh = geometry.reference_obstacle_mesh()
+    object_meshes = geometry.object_meshes_world()
+    for i in np.unique(owner):
+        rows = np.flatnonzero(owner == i)
+        checker = RobotCollisionChecker(model, [reference_mesh, object_meshes[int(i)]])
+        pruned = prune_gripper(checker, poses[rows])
+        subset = None if candidates is None else (candidates[0][rows], candidates[1][rows])
+        result, _ = _checker_labels(name, planner, checker, q_start, q[rows], ok[rows], pruned, subset)
+        reachable[rows], reason[rows] = result.reachable, result.reason
+    return StageOutput({"reachable": reachable, "reason": reason},
+                       {"planner": name, "environment": "reference (own object alone, nominal environment)",
+                        "reason_counts": {str(r): int((reason == r).sum()) for r in range(4)},
+                        "label_seconds": time.perf_counter() - started})
 
 
 @register("render", "2", reads=("render", "noise"), inputs=("scene",),
@@ -290,8 +357,10 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     blank_depth = bool(params["model"].get("blank_depth", False))
     if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
         x[:, 0] = 0.0
+    model = params["model"]
+    architecture = {k: model[k] for k in ("arch", "pixel_path", "context_channels", "pixel_hidden") if k in model}
     train_params = TrainParams.from_dict({
-        **params["train"], "width": params["model"]["width"],
+        **params["train"], "width": model["width"], **architecture,
         "alpha": params["loss"]["alpha"], "gamma": params["loss"]["gamma"], "targeted": params["loss"]["targeted"],
         # The seed follows the training set's keys and the experiment seed, nothing global.
         "seed": derive_seed("train", params["seed"], sorted(v.key for v in inputs.values())) % (2**31),
@@ -306,8 +375,31 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                                 "blank_depth": blank_depth})
 
 
-@register("evaluate", "2", reads=("evaluate",), inputs=("train", "encode@test", "encode@val"), per_scene=False)
+def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.ndarray]:
+    """Per test proposal (scenes in order, each scene's proposals in grasps order): the prediction read at
+    its pixel, its label and reason, its reference label (where there is one) and its scene."""
+    names = sorted(n for n in inputs if n.startswith(f"grasps@{role}/"))
+    out = {"p": [], "reachable": [], "reason": [], "reference": [], "scene": []}
+    for s_index, name in enumerate(names):
+        position = name.split("/", 1)[1]
+        uv = np.asarray(inputs[name]["uv"], dtype=np.int64)
+        label = inputs[f"plan_check@{role}/{position}"]
+        out["p"].append(p[s_index, uv[:, 1], uv[:, 0]])
+        out["reachable"].append(np.asarray(label["reachable"], dtype=bool))
+        out["reason"].append(np.asarray(label["reason"], dtype=np.uint8))
+        reference = inputs.get(f"reference@{role}/{position}")
+        out["reference"].append(None if reference is None else np.asarray(reference["reachable"], dtype=bool))
+        out["scene"].append(np.full(len(uv), s_index, dtype=np.int32))
+    if any(r is None for r in out["reference"]):
+        out["reference"] = None
+    return {k: (None if v is None else np.concatenate(v) if v else np.zeros(0)) for k, v in out.items()}
+
+
+@register("evaluate", "3", reads=("evaluate",),
+          inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
+          per_scene=False)
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    from components.evaluate.breakdown import proposal_breakdown
     from components.evaluate.metrics import binary_metrics
     from components.evaluate.ranking import auroc, average_precision, calibrate_threshold
     from components.learn.train import load_state_dict_bytes, predict_proba
@@ -334,13 +426,26 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         "predicts": "reachable" if majority_reachable else "unreachable",
         "accuracy": None if test_rate is None else (test_rate if majority_reachable else 1.0 - test_rate),
         "safety": test_rate if majority_reachable else None}
-    arrays = {"p": p.astype(np.float32)}
+    vectors = _proposal_vectors(inputs, "test", p)
+    if len(vectors["reachable"]) != int(mask.sum()):  # one proposal per mask pixel, as encode wrote them
+        raise ValueError(f"evaluate: {len(vectors['reachable'])} test proposals but {int(mask.sum())} mask pixels")
+    metrics.update(proposal_breakdown(vectors["p"], vectors["reachable"], vectors["reason"], vectors["reference"],
+                                      threshold=cfg["threshold"]))
+    arrays = {"p": p.astype(np.float32), "proposals/p": vectors["p"].astype(np.float32),
+              "proposals/reachable": vectors["reachable"], "proposals/reason": vectors["reason"],
+              "proposals/scene": vectors["scene"]}
+    if vectors["reference"] is not None:
+        arrays["proposals/reference"] = vectors["reference"]
     if any(name.startswith("encode@val/") for name in inputs):
         p_val, y_val, mask_val = predict("encode@val/")
-        calibration = calibrate_threshold(p_val, y_val, mask_val, target_safety=cfg["target_safety"])
+        calibration = calibrate_threshold(p_val, y_val, mask_val, target_safety=cfg["target_safety"],
+                                          min_predicted=int(cfg.get("min_predicted", 1)),
+                                          confidence_z=float(cfg.get("confidence_z", 0.0)))
         calibrated = {"target_safety": cfg["target_safety"], "threshold": calibration.threshold,
                       "validation_safety": calibration.validation_safety,
-                      "validation_recall": calibration.validation_recall}
+                      "validation_recall": calibration.validation_recall,
+                      "min_predicted": int(cfg.get("min_predicted", 1)),
+                      "confidence_z": float(cfg.get("confidence_z", 0.0))}
         if calibration.threshold is not None:
             at = binary_metrics(p, y, mask, threshold=calibration.threshold).to_dict()
             calibrated.update(test_safety=at["safety"], test_recall=at["recall"], test_accuracy=at["accuracy"])

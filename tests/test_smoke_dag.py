@@ -13,7 +13,7 @@ import pytest
 from tests import contract_checks as cc
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "render", "encode", "train", "evaluate"}
+STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "train", "evaluate"}
 
 
 def run_pipeline(run_dir: Path, store: Path, *overrides: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -71,12 +71,40 @@ def test_scenes_are_physical(smoke):
 
 def test_splits_are_disjoint(smoke):
     _, _, manifest = smoke
-    ids = {"train": set(), "test": set()}
-    for (split, _), scene in cc.by_scene(manifest, "scene").items():
+    roles = {(t["split"], t["scene"]): t["role"] for t in manifest["tasks"] if t["stage"] == "scene"}
+    ids = {"train": set(), "val": set(), "test": set()}
+    for (split, position), scene in cc.by_scene(manifest, "scene").items():
+        role = roles[(split, position)]
+        assert scene.attrs["role"] == role
         for obj in scene.attrs["objects"]:
-            assert obj["split"] == split
-            ids[split].add(obj["id"])
-    assert ids["train"] and ids["test"] and not ids["train"] & ids["test"]
+            assert obj["split"] == split and obj["pool"] == role  # validation scenes: val-pool objects
+            ids[role].add(obj["id"])
+    assert ids["train"] and ids["val"] and ids["test"]
+    assert not ids["train"] & ids["test"] and not ids["val"] & (ids["train"] | ids["test"])
+
+
+def test_reference_labels_and_the_scene_dependent_subset(smoke):
+    _, _, manifest = smoke
+    references = [t for t in manifest["tasks"] if t["stage"] == "reference"]
+    assert sorted({t["role"] for t in references}) == ["test", "val"]  # never for training scenes
+    labels = cc.by_scene(manifest, "plan_check")
+    n_dependent = n_total = 0
+    for t in references:
+        ref = cc.open_group(t["path"])
+        label = labels[(t["split"], t["scene"])]
+        reachable, reason = np.asarray(label["reachable"][...]), np.asarray(label["reason"][...])
+        ref_reachable, ref_reason = np.asarray(ref["reachable"][...]), np.asarray(ref["reason"][...])
+        assert ref_reachable.shape == reachable.shape and (ref_reachable == (ref_reason == 0)).all()
+        assert ((ref_reason == 1) == (reason == 1)).all()  # the same IK solutions
+        # fewer obstacles can only free a proposal (the object-alone scene is a subset of this one)
+        assert not (reachable & ~ref_reachable).any()
+        if t["role"] == "test":
+            n_dependent += int((ref_reachable != reachable).sum())
+            n_total += len(reachable)
+    metrics = manifest["metrics"]
+    assert metrics["scene_dependent"]["n_proposals"] == n_dependent
+    assert sum(v["n"] for v in metrics["by_reason"].values()) == n_total == metrics["n_proposals"]
+    assert metrics["oracle"]["accuracy"] == pytest.approx(1 - n_dependent / n_total)
 
 
 def test_depth_matches_ray_casting_and_poses_follow_the_contract(smoke):
@@ -150,8 +178,8 @@ def test_report_is_generated_from_the_manifest(smoke, tmp_path):
     text = out.read_text()
     row = next(line for line in text.splitlines() if line.startswith("| smoke |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[6] == f"{100 * manifest['metrics']['accuracy']:.1f}"  # the accuracy is the manifest's
-    assert (tmp_path / "docs" / "img" / "results" / "prediction_smoke_none.png").is_file()
+    assert cells[7] == f"{100 * manifest['metrics']['accuracy']:.1f}"  # the accuracy is the manifest's
+    assert (tmp_path / "docs" / "img" / "results" / "prediction_smoke_fcn_none_6.png").is_file()
     missing = subprocess.run([sys.executable, "-m", "pipeline.report", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "neither a manifest.json nor a folder" in missing.stderr

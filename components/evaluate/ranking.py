@@ -52,12 +52,25 @@ class SafetyCalibration:
     validation_recall: float | None
 
 
-def calibrate_threshold(p, y, mask, target_safety: float = 0.95, min_predicted: int = 1) -> SafetyCalibration:
+def wilson_lower_bound(successes: np.ndarray, n: np.ndarray, z: float) -> np.ndarray:
+    """One-sided Wilson score lower bound of a binomial proportion (successes of n, z standard deviations)."""
+    successes, n = np.asarray(successes, dtype=np.float64), np.asarray(n, dtype=np.float64)
+    phat = successes / np.maximum(n, 1)
+    centre = phat + z * z / (2 * n)
+    spread = z * np.sqrt(phat * (1 - phat) / n + z * z / (4 * n * n))
+    return (centre - spread) / (1 + z * z / n)
+
+
+def calibrate_threshold(p, y, mask, target_safety: float = 0.95, min_predicted: int = 1,
+                        confidence_z: float = 0.0) -> SafetyCalibration:
     """The lowest threshold whose precision on (p, y) reaches target_safety (most recall at that safety).
 
     Precision as a function of the threshold is not monotone; we take the lowest threshold t such that
     precision at t and at every higher distinct score stays >= target, so a slightly stricter threshold
-    at deployment cannot drop below the target on this set."""
+    at deployment cannot drop below the target on this set. `min_predicted`: a threshold must predict at
+    least this many proposals reachable (a precision of 3 of 3 says little). `confidence_z` > 0 asks the
+    Wilson lower bound of the precision (z standard deviations, 1.645 = one-sided 95%) to reach the target
+    instead of the precision itself, so that the threshold holds beyond the validation set's luck."""
     scores, labels = _scores(p, y, mask)
     n_pos = int(labels.sum())
     if len(scores) == 0 or n_pos == 0:
@@ -68,9 +81,12 @@ def calibrate_threshold(p, y, mask, target_safety: float = 0.95, min_predicted: 
     tp = np.cumsum(labels)[distinct].astype(np.float64)
     predicted = distinct + 1.0
     precision = tp / predicted
-    # suffix_min[i]: the worst precision among thresholds at or above distinct score i.
-    suffix_ok = np.minimum.accumulate(precision) >= target_safety
-    ok = suffix_ok & (predicted >= min_predicted)
+    bound = wilson_lower_bound(tp, predicted, confidence_z) if confidence_z > 0 else precision
+    # The worst bound among the thresholds at or above distinct score i that predict enough proposals (the
+    # few top-scored ones alone say too little to veto every threshold below them).
+    enough = predicted >= min_predicted
+    suffix_ok = np.minimum.accumulate(np.where(enough, bound, np.inf)) >= target_safety
+    ok = suffix_ok & enough
     if not ok.any():
         return SafetyCalibration(target_safety, None, None, None)
     i = int(np.flatnonzero(ok)[-1])

@@ -14,6 +14,18 @@ Upsampling uses transposed convolutions initialised to bilinear interpolation (t
 final 8x one fixed) rather than F.interpolate, because bilinear interpolate has no deterministic CUDA
 backward and training runs with torch.use_deterministic_algorithms(True) (for the same reason edges are
 replicated by concatenation, not F.pad(mode="replicate")).
+
+Two options beside the seed's layout (both off by default, which is the seed's network bit for bit):
+- context_channels K > 1: the score layers and the 2x/8x upsampling carry K channels (depthwise, each
+  initialised bilinear) instead of one score, so the decoder hands the head a K-channel context at every
+  pixel rather than a finished logit;
+- pixel_path: a per-pixel path from the normalised input channels (1x1 convolutions, so it sees only the
+  proposal's own values) joined with that context by a 1x1 head. The proposal's own values decide most
+  labels; the seed's layout must carry them through five pools and back, which costs accuracy there,
+  while the context path is free to model only what the neighbourhood changes.
+
+`PixelMLP` is the context-free baseline: the same inputs through 1x1 convolutions only, so no output
+pixel can see any other pixel (and hence no other object).
 """
 from __future__ import annotations
 
@@ -41,14 +53,23 @@ def bilinear_kernel(factor: int) -> Tensor:
 class VGG16FCN(nn.Module):
     """Fully convolutional reachability net: x [B, in_channels, H, W] (raw units) -> logits [B, 1, H, W]."""
 
-    def __init__(self, in_channels: int = 8, width: float = 1.0):
+    def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
+                 pixel_hidden: int = 64):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
         if not width > 0:
             raise ValueError(f"width must be > 0, got {width}")
+        if context_channels < 1 or pixel_hidden < 1:
+            raise ValueError(f"context_channels and pixel_hidden must be >= 1, got {context_channels}, {pixel_hidden}")
+        if pixel_path is False and context_channels != 1:
+            raise ValueError("context_channels > 1 needs pixel_path=True (the head that reads the context)")
         self.in_channels = int(in_channels)
         self.width = float(width)
+        self.context_channels = int(context_channels)
+        self.pixel_path = bool(pixel_path)
+        self.pixel_hidden = int(pixel_hidden)
+        k = self.context_channels
         # Raw metres / radians / sentinel values go in; a BatchNorm learns per-channel centring and scale
         # from the data, so no hand-tuned constants are needed (and it stays right if channel ranges change).
         self.input_norm = nn.BatchNorm2d(self.in_channels)
@@ -66,12 +87,19 @@ class VGG16FCN(nn.Module):
         self.blocks = nn.ModuleList(blocks)
 
         c3, c4, c5 = (scaled_channels(c, self.width) for _, c in VGG16_BLOCKS[2:])
-        self.score_pool3 = nn.Conv2d(c3, 1, 1)
-        self.score_pool4 = nn.Conv2d(c4, 1, 1)
-        self.score_pool5 = nn.Conv2d(c5, 1, 1)
-        self.up2_pool5 = nn.ConvTranspose2d(1, 1, 4, stride=2, padding=1, bias=False)
-        self.up2_pool4 = nn.ConvTranspose2d(1, 1, 4, stride=2, padding=1, bias=False)
-        self.register_buffer("up8_kernel", bilinear_kernel(8)[None, None], persistent=False)  # [1, 1, 16, 16]
+        self.score_pool3 = nn.Conv2d(c3, k, 1)
+        self.score_pool4 = nn.Conv2d(c4, k, 1)
+        self.score_pool5 = nn.Conv2d(c5, k, 1)
+        self.up2_pool5 = nn.ConvTranspose2d(k, k, 4, stride=2, padding=1, bias=False, groups=k)
+        self.up2_pool4 = nn.ConvTranspose2d(k, k, 4, stride=2, padding=1, bias=False, groups=k)
+        self.register_buffer("up8_kernel", bilinear_kernel(8)[None, None].repeat(k, 1, 1, 1),
+                             persistent=False)  # [K, 1, 16, 16]
+        if self.pixel_path:
+            h = self.pixel_hidden
+            self.pixel = nn.Sequential(nn.Conv2d(self.in_channels, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
+                                       nn.Conv2d(h, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h))
+            self.head = nn.Sequential(nn.Conv2d(h + k, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
+                                      nn.Conv2d(h, 1, 1))
         self._init_weights()
 
     def _init_weights(self) -> None:
@@ -85,17 +113,22 @@ class VGG16FCN(nn.Module):
         nn.init.normal_(self.score_pool5.weight, std=0.01)
         with torch.no_grad():
             for up in (self.up2_pool5, self.up2_pool4):
-                up.weight.copy_(bilinear_kernel(2)[None, None])
+                up.weight.copy_(bilinear_kernel(2)[None, None].repeat(self.context_channels, 1, 1, 1))
+
 
     def config(self) -> dict:
         """JSON-safe constructor arguments: `VGG16FCN(**model.config())` rebuilds the architecture."""
-        return {"in_channels": self.in_channels, "width": self.width}
+        config = {"in_channels": self.in_channels, "width": self.width}
+        if self.pixel_path:  # the seed's layout keeps its two-key config
+            config.update(context_channels=self.context_channels, pixel_path=True, pixel_hidden=self.pixel_hidden)
+        return config
 
     def forward(self, x: Tensor) -> Tensor:
         if x.ndim != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
         h, w = x.shape[-2:]
         x = self.input_norm(x)  # [B, C, H, W]
+        pixel = self.pixel(x) if self.pixel_path else None  # [B, hidden, H, W], before padding
         # Pad after normalising so the padding is 0 = the channel mean, i.e. an uninformative value.
         pad_h, pad_w = (-h) % TOTAL_STRIDE, (-w) % TOTAL_STRIDE
         x = F.pad(x, (0, pad_w, 0, pad_h))  # [B, C, Hp, Wp], Hp, Wp multiples of 32
@@ -109,9 +142,44 @@ class VGG16FCN(nn.Module):
         score: Tensor = upsample_edge_clamped(self.up2_pool5, self.score_pool5(pool5), 2)  # [B, 1, Hp/16, Wp/16]
         score = upsample_edge_clamped(self.up2_pool4, score + self.score_pool4(pool4), 2)  # [B, 1, Hp/8, Wp/8]
         score = score + self.score_pool3(pool3)
-        up8 = lambda s: F.conv_transpose2d(s, self.up8_kernel, stride=8, padding=4)  # noqa: E731
-        score = upsample_edge_clamped(up8, score, 8)  # [B, 1, Hp, Wp]
-        return score[..., :h, :w]  # [B, 1, H, W]
+        up8 = lambda s: F.conv_transpose2d(s, self.up8_kernel, stride=8, padding=4, groups=s.shape[1])  # noqa: E731
+        score = upsample_edge_clamped(up8, score, 8)  # [B, K, Hp, Wp]
+        score = score[..., :h, :w]  # [B, K, H, W]
+        if pixel is None:
+            return score  # [B, 1, H, W]
+        return self.head(torch.cat([pixel, score], dim=1))  # [B, 1, H, W]
+
+
+class PixelMLP(nn.Module):
+    """The context-free baseline: x [B, C, H, W] -> logits [B, 1, H, W] through 1x1 convolutions only
+    (an MLP applied to each pixel's own channel values), with the FCN's input BatchNorm and its
+    conv -> ReLU -> BatchNorm pattern."""
+
+    def __init__(self, in_channels: int = 8, hidden: int = 128, layers: int = 3):
+        super().__init__()
+        if in_channels < 1 or hidden < 1 or layers < 1:
+            raise ValueError(f"in_channels, hidden and layers must be >= 1, got {in_channels}, {hidden}, {layers}")
+        self.in_channels, self.hidden, self.layers = int(in_channels), int(hidden), int(layers)
+        self.input_norm = nn.BatchNorm2d(self.in_channels)
+        body: list[nn.Module] = []
+        c_in = self.in_channels
+        for _ in range(self.layers):
+            body += [nn.Conv2d(c_in, self.hidden, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(self.hidden)]
+            c_in = self.hidden
+        self.body = nn.Sequential(*body)
+        self.out = nn.Conv2d(self.hidden, 1, 1)
+        for module in self.modules():
+            if isinstance(module, nn.Conv2d):
+                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+                nn.init.zeros_(module.bias)
+
+    def config(self) -> dict:
+        return {"arch": "pixel_mlp", "in_channels": self.in_channels, "hidden": self.hidden, "layers": self.layers}
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.ndim != 4 or x.shape[1] != self.in_channels:
+            raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
+        return self.out(self.body(self.input_norm(x)))  # [B, 1, H, W]
 
 
 def upsample_edge_clamped(transposed_conv, score: Tensor, factor: int) -> Tensor:
@@ -127,3 +195,23 @@ def upsample_edge_clamped(transposed_conv, score: Tensor, factor: int) -> Tensor
     score = torch.cat([score[..., :1], score, score[..., -1:]], dim=-1)  # [B, C, h+2, w+2]
     up = transposed_conv(score)  # [B, C', factor (h+2), factor (w+2)]
     return up[..., factor:factor * (h + 1), factor:factor * (w + 1)]
+
+
+ARCHITECTURES = ("vgg16_fcn", "pixel_mlp")
+
+
+def build_model(model_config) -> nn.Module:
+    """The network a model config names: {"arch": "pixel_mlp", ...} or VGG16FCN's keys (arch optional)."""
+    config = dict(model_config)
+    arch = config.pop("arch", "vgg16_fcn")
+    classes = {"vgg16_fcn": VGG16FCN, "pixel_mlp": PixelMLP}
+    if arch not in classes:
+        raise ValueError(f"model arch {arch!r} is not one of {ARCHITECTURES}")
+    import inspect
+
+    allowed = set(inspect.signature(classes[arch]).parameters)
+    unknown = sorted(set(config) - allowed)
+    if unknown:
+        raise ValueError(f"unknown model_config key(s) for {arch}: {', '.join(map(repr, unknown))}; "
+                         f"allowed: {sorted(allowed)}")
+    return classes[arch](**config)

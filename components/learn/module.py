@@ -11,7 +11,7 @@ from torch.utils.data import DataLoader, TensorDataset
 
 from components.evaluate.metrics import ReachabilityMetrics
 from components.learn.encode import N_CHANNELS
-from components.learn.fcn import VGG16FCN
+from components.learn.fcn import build_model
 from components.learn.focal import sigmoid_focal_loss
 
 
@@ -80,7 +80,7 @@ class ReachabilityModule(L.LightningModule):
                  gamma: float, targeted: bool):
         super().__init__()
         self.save_hyperparameters()  # written to the CSV logger's hparams.yaml
-        self.model = VGG16FCN(**model_config)
+        self.model = build_model(model_config)
         self.history: list[dict] = []
         self._train_loss_sum = 0.0
         self._train_scenes = 0

@@ -17,7 +17,7 @@ import torch
 from lightning.pytorch.loggers import CSVLogger
 from torch import nn
 
-from components.learn.fcn import VGG16FCN
+from components.learn.fcn import VGG16FCN, build_model as _build_model
 from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
 
 DEVICES = ("cpu", "cuda")
@@ -26,6 +26,10 @@ DEVICES = ("cpu", "cuda")
 @dataclass(frozen=True)
 class TrainParams:
     width: float = 1.0  # channel multiplier of the VGG16 backbone
+    arch: str = "vgg16_fcn"  # | "pixel_mlp" (the context-free baseline)
+    pixel_path: bool = False  # vgg16_fcn: a per-pixel path from the inputs joined with the FCN's context
+    context_channels: int = 1  # vgg16_fcn with pixel_path: channels of the upsampled context
+    pixel_hidden: int = 64  # width of the pixel path (vgg16_fcn) or of the MLP (pixel_mlp)
     max_epochs: int = 30
     batch_size: int = 5
     lr: float = 0.01
@@ -73,16 +77,22 @@ class TrainParams:
         return dataclasses.asdict(self)
 
 
-_INT_FIELDS = {"max_epochs", "batch_size", "seed"}
+_INT_FIELDS = {"max_epochs", "batch_size", "seed", "context_channels", "pixel_hidden"}
 _FLOAT_FIELDS = {"width", "lr", "momentum", "weight_decay", "alpha", "gamma"}
 
 
 def _coerce(key: str, value):
     """Config files give ints where floats are meant (lr: 1) and vice versa; accept only lossless cases."""
-    if key == "targeted":
+    if key in ("targeted", "pixel_path"):
         if not isinstance(value, (bool, np.bool_)):
-            raise ValueError(f"TrainParams.targeted must be a bool, got {value!r}")
+            raise ValueError(f"TrainParams.{key} must be a bool, got {value!r}")
         return bool(value)
+    if key == "arch":
+        from components.learn.fcn import ARCHITECTURES
+
+        if value not in ARCHITECTURES:
+            raise ValueError(f"TrainParams.arch must be one of {ARCHITECTURES}, got {value!r}")
+        return str(value)
     if key == "num_threads" and value is None:
         return None
     if key in _INT_FIELDS or key == "num_threads":
@@ -99,19 +109,15 @@ def _coerce(key: str, value):
 @dataclass
 class TrainResult:
     state_dict: dict[str, np.ndarray]  # model weights and BatchNorm buffers, on CPU
-    model_config: dict  # VGG16FCN(**model_config) rebuilds the architecture
+    model_config: dict  # build_model(model_config) rebuilds the architecture
     history: list[dict]  # one dict per epoch: epoch, train_loss (+ val_loss, val_accuracy, ... with val)
     seconds: float  # wall time of Trainer.fit
     params: dict = field(default_factory=dict)  # the TrainParams used
     metrics_csv: str | None = None  # the CSV logger's training curves
 
 
-def build_model(model_config: Mapping) -> VGG16FCN:
-    allowed = {"in_channels", "width"}
-    unknown = sorted(set(model_config) - allowed)
-    if unknown:
-        raise ValueError(f"unknown model_config key(s): {', '.join(map(repr, unknown))}; allowed: {sorted(allowed)}")
-    return VGG16FCN(**model_config)
+def build_model(model_config: Mapping) -> nn.Module:
+    return _build_model(model_config)
 
 
 def state_dict_to_bytes(state_dict: Mapping) -> bytes:
@@ -180,6 +186,16 @@ def _quiet_lightning():
             lg.setLevel(level)
 
 
+def model_config_for(params: TrainParams, in_channels: int) -> dict:
+    """The constructor config of the network `params` describe (the seed's FCN keeps its two keys)."""
+    if params.arch == "pixel_mlp":
+        return {"arch": "pixel_mlp", "in_channels": in_channels, "hidden": params.pixel_hidden}
+    config = {"in_channels": in_channels, "width": float(params.width)}
+    if params.pixel_path:
+        config.update(context_channels=params.context_channels, pixel_path=True, pixel_hidden=params.pixel_hidden)
+    return config
+
+
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
               val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu") -> TrainResult:
     """Train a fresh VGG16FCN on scenes x [N, 8, H, W] float32, y [N, H, W] uint8, mask [N, H, W] bool.
@@ -194,7 +210,7 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     check_scene_arrays(x, y, mask, "train")
     if val is not None:
         check_scene_arrays(*val, name="val")  # its H, W may differ from the training set's: the net is an FCN
-    model_config = {"in_channels": int(x.shape[1]), "width": float(params.width)}
+    model_config = model_config_for(params, int(x.shape[1]))
     log_dir = os.fspath(log_dir)
     os.makedirs(log_dir, exist_ok=True)
 

@@ -5,7 +5,7 @@ import pipeline.stages  # noqa: F401
 from pipeline.graph import build_tasks
 from tests.conftest import compose_config
 
-STAGES = ["scene", "grasps", "ik", "prune", "plan_check", "render", "encode", "train", "evaluate"]
+STAGES = ["scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "train", "evaluate"]
 
 
 def _keys(overrides):
@@ -25,7 +25,9 @@ def base():
 def test_graph_has_every_stage_per_scene_plus_aggregates(base):
     tasks = build_tasks(compose_config(["+experiment=smoke"]))
     counts = {s: sum(1 for t in tasks if t.stage == s) for s in STAGES}
-    assert counts == {**{s: 6 + 1 + 3 for s in STAGES[:7]}, "train": 1, "evaluate": 1}  # train, val, test
+    # train, val, test scenes; reference labels for the val and test scenes only
+    assert counts == {**{s: 6 + 1 + 3 for s in STAGES[:8] if s != "reference"}, "reference": 1 + 3, "train": 1,
+                      "evaluate": 1}
     roles = [t.role for t in tasks if t.stage == "scene"]
     assert roles == ["train"] * 6 + ["val"] * 1 + ["test"] * 3
     scenes = [t for t in tasks if t.stage == "scene"]
@@ -43,11 +45,23 @@ def test_max_epochs_touches_train_and_evaluate_only(base):
 
 def test_max_proposals_spares_scene_and_render(base):
     assert _changed(base, _keys(["grasps.max_proposals=50"])) == sorted(
-        ["grasps", "ik", "prune", "plan_check", "encode", "train", "evaluate"])
+        ["grasps", "ik", "prune", "plan_check", "reference", "encode", "train", "evaluate"])
 
 
 def test_planner_step_touches_labels_and_after(base):
-    assert _changed(base, _keys(["planner.max_joint_step=0.1"])) == ["encode", "evaluate", "plan_check", "train"]
+    assert _changed(base, _keys(["planner.max_joint_step=0.1"])) == ["encode", "evaluate", "plan_check", "reference",
+                                                                     "train"]
+
+
+def test_collision_checker_choice_spares_reference_labels(base):
+    # the reference stage always runs the exact checker (same labels), so collision=exact leaves it cached
+    assert _changed(base, _keys(["collision=exact"])) == ["encode", "evaluate", "plan_check", "prune", "train"]
+
+
+def test_baselines_touch_train_and_evaluate_only(base):
+    assert _changed(base, _keys(["baseline=context_free"])) == ["evaluate", "train"]
+    assert _changed(base, _keys(["baseline=blind"])) == ["evaluate", "train"]
+    assert _changed(base, _keys(["model=fcn_pixel"])) == ["evaluate", "train"]
 
 
 def test_render_backend_touches_render_and_after(base):

@@ -33,3 +33,29 @@ def test_notes_explain_rows_below_the_seed_and_compare_baselines():
     assert "above the majority class" not in text  # 85 vs 60: far above
     close = "\n".join(notes([_row("tabletop_3dnet", accuracy=0.62, safety=0.7)]))
     assert "tabletop_3dnet, noise=none: only 2.0 points above the majority class" in close
+
+
+def _variant_row(variant, accuracy, dependent, majority=0.6, experiment="tabletop_mugs"):
+    row = _row(experiment, accuracy=accuracy, safety=0.95, blank_depth=variant == "blind")
+    row.update(variant=variant, base="tabletop_mugs")
+    row["metrics"].update(scene_dependent={"accuracy": dependent, "n_proposals": 150, "share": 0.04},
+                          majority={"accuracy": majority})
+    return row
+
+
+def test_verdict_holds_only_against_its_baselines():
+    from pipeline.report import _verdict, image_table
+
+    full = _variant_row("fcn_pixel", 0.92, 0.85)
+    rows = [full, _variant_row("context_free", 0.91, 0.50), _variant_row("blind", 0.90, 0.80)]
+    assert _verdict(full, rows) == "beats the seed; holds against its baselines"
+    assert _verdict(rows[1], rows) == "baseline"
+    weak = [full, _variant_row("context_free", 0.91, 0.90), rows[2]]  # context-free better where the scene decides
+    text = _verdict(full, weak)
+    assert text.startswith("beats the seed's figures only") and "context-free" in text and "85.0 vs 90.0" in text
+    assert "unverified" in _verdict(full, [full]) and "no such run" in _verdict(full, [full])
+    near_majority = _variant_row("fcn_pixel", 0.92, 0.85, majority=0.9)
+    assert "majority class by >= 5 points (+2.0)" in _verdict(near_majority, [near_majority, *rows[1:]])
+    table = "\n".join(image_table(rows))
+    assert "| +35.0 |" in table  # context gain: 85 - 50 on the scene-dependent subset
+    assert "+2.0 / +5.0" in table  # image gain: overall and on the scene-dependent subset

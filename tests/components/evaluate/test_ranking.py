@@ -33,3 +33,34 @@ def test_calibration_reaches_target_and_keeps_most_recall():
     loose = calibrate_threshold(p, y, np.ones(8, bool), target_safety=0.8)
     assert loose.threshold == 0.6 and abs(loose.validation_safety - 5 / 6) < 1e-12
     assert calibrate_threshold(p, np.zeros(8, bool), np.ones(8, bool)).threshold is None
+
+
+def test_calibration_needs_enough_predicted_positives_and_a_confident_safety():
+    # the top 3 are reachable, then 1 of 20 wrong: precision 1.0 on 3 says little
+    rng = np.random.default_rng(0)
+    p = np.linspace(1.0, 0.0, 200)
+    y = np.r_[np.ones(3, bool), rng.uniform(size=197) < np.linspace(0.97, 0.0, 197)]
+    plain = calibrate_threshold(p, y, np.ones(200, bool), target_safety=0.95)
+    strict = calibrate_threshold(p, y, np.ones(200, bool), target_safety=0.95, min_predicted=20, confidence_z=1.645)
+    if strict.threshold is not None:
+        assert strict.threshold >= plain.threshold  # never looser than the plain rule
+        n_predicted = int((p >= strict.threshold).sum())
+        assert n_predicted >= 20
+        from components.evaluate.ranking import wilson_lower_bound
+
+        assert wilson_lower_bound(y[p >= strict.threshold].sum(), n_predicted, 1.645) >= 0.95
+    # a single wrong top-scored proposal must not veto every threshold once min_predicted is set
+    p2 = np.linspace(1.0, 0.0, 100)
+    y2 = np.r_[False, np.ones(60, bool), np.zeros(39, bool)]
+    assert calibrate_threshold(p2, y2, np.ones(100, bool), target_safety=0.95).threshold is None
+    vetoed_not = calibrate_threshold(p2, y2, np.ones(100, bool), target_safety=0.95, min_predicted=30)
+    assert vetoed_not.threshold is not None and vetoed_not.validation_safety >= 0.95
+
+
+def test_wilson_lower_bound_hand_values():
+    from components.evaluate.ranking import wilson_lower_bound
+
+    # 95 of 100: 0.8882 at z = 1.96 (the textbook two-sided 95% Wilson interval), 0.9008 at z = 1.645
+    assert abs(float(wilson_lower_bound(95, 100, 1.96)) - 0.8882) < 1e-3
+    assert abs(float(wilson_lower_bound(95, 100, 1.645)) - 0.9008) < 1e-3
+    assert float(wilson_lower_bound(1000, 1000, 1.645)) > 0.997

@@ -71,3 +71,41 @@ def test_fresh_model_upsamplers_start_bilinear():
     model = VGG16FCN(width=0.0625)
     for up in (model.up2_pool5, model.up2_pool4):
         torch.testing.assert_close(up.weight[0, 0], bilinear_kernel(2))
+
+
+def test_context_free_model_sees_only_its_own_pixel():
+    from components.learn.fcn import PixelMLP, build_model
+
+    torch.manual_seed(0)
+    model = build_model({"arch": "pixel_mlp", "in_channels": 8, "hidden": 16}).eval()
+    assert isinstance(model, PixelMLP)
+    x = torch.randn(1, 8, 12, 16)
+    changed = x.clone()
+    changed[:, :, :, 8:] = torch.randn(1, 8, 12, 8)  # every other object changes
+    with torch.no_grad():
+        a, b = model(x), model(changed)
+    assert a.shape == (1, 1, 12, 16)
+    assert torch.equal(a[..., :8], b[..., :8]) and not torch.equal(a[..., 8:], b[..., 8:])
+
+
+def test_pixel_path_model_sees_its_neighbourhood_and_keeps_the_seed_default():
+    from components.learn.fcn import build_model
+
+    torch.manual_seed(0)
+    model = build_model({"in_channels": 8, "width": 0.125, "pixel_path": True, "context_channels": 4,
+                         "pixel_hidden": 8}).eval()
+    x = torch.randn(1, 8, 40, 48)
+    changed = x.clone()
+    changed[:, :, :, 32:] = 0.0
+    with torch.no_grad():
+        a, b = model(x), model(changed)
+    assert a.shape == (1, 1, 40, 48)
+    assert not torch.equal(a[..., :8], b[..., :8])  # far pixels reach it through the context
+    assert build_model(model.config()).config() == model.config()
+    seed = VGG16FCN(in_channels=8, width=0.125)
+    assert seed.config() == {"in_channels": 8, "width": 0.125}  # the seed's layout: same config, same weights
+    assert not hasattr(seed, "pixel") and seed.score_pool5.out_channels == 1
+    with pytest.raises(ValueError, match="pixel_path"):
+        VGG16FCN(context_channels=4)
+    with pytest.raises(ValueError, match="arch"):
+        build_model({"arch": "resnet", "in_channels": 8})

@@ -1,0 +1,9 @@
+# The VGG16-FCN with a per-pixel path: the proposal's own values through 1x1 convolutions, joined by a
+# 1x1 head with a 16-channel context upsampled by the FCN-8s decoder.
+name: fcn_pixel
+arch: vgg16_fcn
+width: 0.25
+pixel_path: true
+context_channels: 16
+pixel_hidden: 64
+blank_depth: false

@@ -1,0 +1,8 @@
+# The context-free baseline: each output pixel sees only its own 8 input values (1x1 convolutions),
+# trained exactly as the FCN (focal loss on proposal pixels, SGD with momentum, batch 5). It cannot see
+# any other object, so the FCN's lead over it on scene-dependent proposals is the context gain.
+name: pixel_mlp
+arch: pixel_mlp
+width: 0.25  # unused by this architecture (kept so that model.width overrides apply to every model)
+pixel_hidden: 128
+blank_depth: false
