@@ -349,22 +349,36 @@ def _stack(inputs: dict, prefix: str):
             np.stack([v["mask"] for v in views]))
 
 
+MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidden")
+
+
+def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):
+    """TrainParams from the train stage's config subtrees (model, train, loss); also the config check."""
+    from components.learn.train import TrainParams
+
+    model = params["model"]
+    unknown = sorted(set(model) - {"name", "width", "blank_depth", *MODEL_ARCHITECTURE_KEYS})
+    if unknown:
+        raise ValueError(f"model: unknown key(s) {', '.join(map(repr, unknown))}")
+    architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
+    return TrainParams.from_dict({
+        **params["train"], "width": model["width"], **architecture,
+        "alpha": params["loss"]["alpha"], "gamma": params["loss"]["gamma"], "targeted": params["loss"]["targeted"],
+        "seed": seed, "num_threads": num_threads})
+
+
 @register("train", "2", reads=("model", "train", "loss", "seed"), inputs=("encode@train",), per_scene=False)
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
-    from components.learn.train import TrainParams, state_dict_to_bytes, train_fcn
+    from components.learn.train import state_dict_to_bytes, train_fcn
 
     x, y, mask = _stack(inputs, "encode@train/")
     blank_depth = bool(params["model"].get("blank_depth", False))
     if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
         x[:, 0] = 0.0
-    model = params["model"]
-    architecture = {k: model[k] for k in ("arch", "pixel_path", "context_channels", "pixel_hidden") if k in model}
-    train_params = TrainParams.from_dict({
-        **params["train"], "width": model["width"], **architecture,
-        "alpha": params["loss"]["alpha"], "gamma": params["loss"]["gamma"], "targeted": params["loss"]["targeted"],
-        # The seed follows the training set's keys and the experiment seed, nothing global.
-        "seed": derive_seed("train", params["seed"], sorted(v.key for v in inputs.values())) % (2**31),
-        "num_threads": ctx.num_threads})
+    # The seed follows the training set's keys and the experiment seed, nothing global.
+    train_params = train_params_from_config(
+        params, seed=derive_seed("train", params["seed"], sorted(v.key for v in inputs.values())) % (2**31),
+        num_threads=ctx.num_threads)
     result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device)
     blob = np.frombuffer(state_dict_to_bytes(result.state_dict), dtype=np.uint8)
     history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)

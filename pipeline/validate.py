@@ -44,9 +44,25 @@ def validate_config(config: dict) -> None:
         value = select(config, path)
         if not (isinstance(value, (int, float)) and 0 < value < 180):
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
+    _validate_model(config)
     _validate_store(config)
     _validate_executor(config)
     _validate_robot(config)
+
+
+def _validate_model(config: dict) -> None:
+    """The network and training settings, checked as the train stage will read them (before labelling)."""
+    from pipeline.stages import train_params_from_config
+
+    try:
+        params = train_params_from_config({"model": select(config, "model"), "train": select(config, "train"),
+                                           "loss": select(config, "loss")})
+        if params.pixel_path is False and params.context_channels != 1 and params.arch == "vgg16_fcn":
+            raise ValueError("model.context_channels > 1 needs model.pixel_path=true")
+    except ValueError as err:
+        raise ConfigError(f"model / train / loss: {err}") from None
+    if not isinstance(select(config, "model").get("blank_depth", False), bool):
+        raise ConfigError(f"model.blank_depth={select(config, 'model')['blank_depth']!r}: must be true or false")
 
 
 def _validate_store(config: dict) -> None:

@@ -133,6 +133,9 @@ class PybulletRobot:
         self.tcp = self.link_index[robot["tcp_link"]]
         self.hand_from_tcp = np.asarray(robot["hand_from_tcp"])
         self.world = []
+        # pybullet caches loaded files by name (across clients): without this, the next scene's world{i}.obj
+        # would load the previous scene's meshes.
+        pybullet.setPhysicsEngineParameter(enableFileCaching=0, physicsClientId=self.client)
         for i, mesh in enumerate(objects + [obstacle]):
             path = tmp / f"world{i}.obj"
             mesh.export(path)
