@@ -34,7 +34,12 @@ def scene_geometry(scene: ArtifactView):
     poses = scene["object_poses"]
     objects = [SceneObject(o["id"], o["class"], o["split"], scene[f"meshes/{i}/vertices"],
                            scene[f"meshes/{i}/faces"], poses[i]) for i, o in enumerate(scene.attrs["objects"])]
-    return SceneGeometry(scene.attrs["environment"], objects, scene["obstacle/vertices"], scene["obstacle/faces"])
+    reference = {}
+    if "reference_obstacle/vertices" in scene:  # environments that vary per scene (varied_tabletop)
+        reference = {"reference_obstacle_vertices": scene["reference_obstacle/vertices"],
+                     "reference_obstacle_faces": scene["reference_obstacle/faces"]}
+    return SceneGeometry(scene.attrs["environment"], objects, scene["obstacle/vertices"], scene["obstacle/faces"],
+                         **reference)
 
 
 def scene_camera(scene: ArtifactView):
@@ -118,6 +123,10 @@ def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     arrays = {"object_poses": np.stack([o.world_from_object for o in geometry.objects]).astype(np.float64),
               "obstacle/vertices": geometry.obstacle_vertices.astype(np.float32),
               "obstacle/faces": geometry.obstacle_faces.astype(np.int32)}
+    if geometry.reference_obstacle_vertices is not None:
+        # Only where the environment varies per scene: tabletop and box scenes keep their exact arrays.
+        arrays["reference_obstacle/vertices"] = geometry.reference_obstacle_vertices.astype(np.float32)
+        arrays["reference_obstacle/faces"] = geometry.reference_obstacle_faces.astype(np.int32)
     for i, obj in enumerate(geometry.objects):
         arrays[f"meshes/{i}/vertices"] = obj.vertices.astype(np.float32)
         arrays[f"meshes/{i}/faces"] = obj.faces.astype(np.int32)

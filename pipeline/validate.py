@@ -44,9 +44,25 @@ def validate_config(config: dict) -> None:
         value = select(config, path)
         if not (isinstance(value, (int, float)) and 0 < value < 180):
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
+    _validate_environment(config)
     _validate_store(config)
     _validate_executor(config)
     _validate_robot(config)
+
+
+def _validate_environment(config: dict) -> None:
+    """Every environment (each part of a mixed one) builds from its config: the environments' from_dict
+    checks name the `environment.<key>` and its value; here they fail before any task runs."""
+    from components.world.environment import make_environment
+
+    environment = select(config, "environment")
+    parts = environment.get("parts") if isinstance(environment, dict) else None
+    for name, part in (parts.items() if isinstance(parts, dict) else [(None, environment)]):
+        try:
+            make_environment(part)
+        except ValueError as err:
+            where = f" (environment.parts.{name})" if name is not None else ""
+            raise ConfigError(f"{err}{where}") from err
 
 
 def _validate_store(config: dict) -> None:

@@ -16,7 +16,8 @@ import numpy as np
 from components.corpus import SPLITS, Corpus
 from components.world.scene import SceneGeometry
 
-BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop", "box": "components.world.box"}
+BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop", "box": "components.world.box",
+                               "varied_tabletop": "components.world.varied"}
 
 
 class Environment(Protocol):

@@ -28,9 +28,21 @@ class SceneGeometry:
     objects: list[SceneObject]
     obstacle_vertices: np.ndarray = field(repr=False)  # [V, 3] float32, world frame
     obstacle_faces: np.ndarray = field(repr=False)  # [F, 3] int32
+    # The environment at its nominal setting (environments that vary per scene: the middle of each range,
+    # no distractors), for reference labels: a proposal relabelled with its own object alone in it.
+    # None: the same as the obstacle (tabletop, box: nothing varies).
+    reference_obstacle_vertices: np.ndarray | None = field(default=None, repr=False)  # [V, 3] float32, world
+    reference_obstacle_faces: np.ndarray | None = field(default=None, repr=False)  # [F, 3] int32
 
     def obstacle_mesh(self) -> trimesh.Trimesh:
         return trimesh.Trimesh(self.obstacle_vertices.astype(np.float64), self.obstacle_faces, process=False)
+
+    def reference_obstacle_mesh(self) -> trimesh.Trimesh:
+        """The nominal environment's mesh; the obstacle's own where the scene has none apart."""
+        if self.reference_obstacle_vertices is None or self.reference_obstacle_faces is None:
+            return self.obstacle_mesh()
+        return trimesh.Trimesh(self.reference_obstacle_vertices.astype(np.float64), self.reference_obstacle_faces,
+                               process=False)
 
     def object_meshes_world(self) -> list[trimesh.Trimesh]:
         return [o.mesh_world() for o in self.objects]
