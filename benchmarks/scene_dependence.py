@@ -83,7 +83,7 @@ def main(argv=None) -> None:
         poses = proposals.pose
         ik = solve_ik(model, poses, IKParams.from_dict({**cfg["ik"], "seed": derive_seed("ik", seed) % (2**31)}))
         objects = geometry.object_meshes_world()
-        full = make_checker(model, [geometry.obstacle_mesh()] + objects, cfg["collision"])
+        full = make_checker(model, geometry.obstacle_parts() + objects, cfg["collision"])
         _, reason = label(full, q_start, ik.q, ik.ok, poses, snap)
         reference = np.zeros_like(reason)
         own = np.zeros_like(reason)
@@ -91,10 +91,10 @@ def main(argv=None) -> None:
             rows = np.flatnonzero(proposals.object_index == i)
             if len(rows) == 0:
                 continue
-            alone = make_checker(model, [geometry.reference_obstacle_mesh(), mesh], cfg["collision"])
+            alone = make_checker(model, geometry.reference_obstacle_parts() + [mesh], cfg["collision"])
             reference[rows] = label(alone, q_start, ik.q[rows], ik.ok[rows], poses[rows], snap)[1]
             if args.own_scene:
-                alone = make_checker(model, [geometry.obstacle_mesh(), mesh], cfg["collision"])
+                alone = make_checker(model, geometry.obstacle_parts() + [mesh], cfg["collision"])
                 own[rows] = label(alone, q_start, ik.q[rows], ik.ok[rows], poses[rows], snap)[1]
         full_reason.append(reason)
         ref_reason.append(reference)

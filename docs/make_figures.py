@@ -3,6 +3,8 @@
 Environments: one sampled scene each (tabletop, box), drawn from a viewpoint near the default camera,
 beside the depth image the default camera sees (ray cast). Corpora: a grid of instances per corpus
 (mugs_bowls_bottles, clutter33 one per class, and the loaders on tiny folders of pybullet_data meshes).
+varied_tabletop: one scene in 3D and the head camera's depth images of five (`python docs/make_figures.py
+varied` draws that picture alone).
 """
 from __future__ import annotations
 
@@ -85,6 +87,44 @@ def environment_figure(experiment: str, out: Path, seed: int = 3):
     plt.close(fig)
 
 
+def varied_figure(experiment: str, out: Path, seeds=(0, 1, 2, 3, 4)):
+    """varied_tabletop: one scene in 3D (with the head camera's eye) and the depth images of several."""
+    cfg = compose_config([f"+experiment={experiment}"])
+    corpus = Corpus.from_config(cfg["corpus"])
+    camera = camera_from_config(cfg["camera"])
+    table = cfg["environment"]["table"]
+    fig = plt.figure(figsize=(12, 6))
+    for k, seed in enumerate(seeds):
+        scene_rng_seed = scene_seed(0, "train", seed)
+        geometry = sample_scene(cfg["environment"], corpus, cfg["scene"]["n_objects"], "train", scene_rng_seed)
+        rng = np.random.default_rng(scene_rng_seed)  # the environment's first three draws: the table's pose
+        near_x, top_z = rng.uniform(*table["near_x_range"]), rng.uniform(*table["top_z_range"])
+        yaw = rng.uniform(*table["yaw_deg_range"])
+        pose = f"near x {near_x:.2f}, top z {top_z:+.2f}, yaw {yaw:+.0f} deg"
+        if k == 0:
+            ax = fig.add_subplot(2, 3, 1, projection="3d")
+            draw_mesh(ax, geometry.obstacle_mesh(), (0.75, 0.62, 0.45))
+            for j, mesh in enumerate(geometry.object_meshes_world()):
+                draw_mesh(ax, mesh, plt.get_cmap("tab10")(j % 10))
+            eye = camera.world_from_camera[:3, 3]
+            ax.scatter([0, eye[0]], [0, eye[1]], [0, eye[2]], color="k", s=20)
+            ax.text(0, 0, 0.03, "robot base", fontsize=7)
+            ax.text(*eye, " head camera", fontsize=7)
+            ax.view_init(elev=25, azim=-55)
+            set_equal(ax, np.array([-0.1, -0.6, -0.2]), np.array([1.2, 0.6, 1.2]))
+            ax.set_title(f"scene {seed}: {pose}", fontsize=8)
+        ax = fig.add_subplot(2, 3, k + 2)
+        depth = depth_image(geometry, camera)
+        im = ax.imshow(np.where(depth > 0, depth, np.nan), cmap="viridis", vmin=0.8, vmax=1.9)
+        ax.set_title(f"scene {seed}: {pose}", fontsize=8)
+        ax.set_axis_off()
+    fig.colorbar(im, ax=fig.axes[1:], fraction=0.02, label="depth (m)")
+    fig.suptitle(f"{experiment}: head camera depth ({camera.width}x{camera.height}); targets are the mugs / "
+                 "bowls, the tall shapes are distractor obstacles", fontsize=9)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
 def corpus_grid(corpus: Corpus, instances, out: Path, title: str, cols: int = 6):
     rows = int(np.ceil(len(instances) / cols))
     fig = plt.figure(figsize=(1.8 * cols, 1.9 * rows))
@@ -105,6 +145,9 @@ def corpus_grid(corpus: Corpus, instances, out: Path, title: str, cols: int = 6)
 
 def main():
     OUT.mkdir(parents=True, exist_ok=True)
+    varied_figure("varied_tabletop", OUT / "env_varied_tabletop.png")
+    if sys.argv[1:] == ["varied"]:  # `python docs/make_figures.py varied`: that picture alone
+        return
     environment_figure("tabletop_mugs", OUT / "env_tabletop.png")
     environment_figure("box_mugs", OUT / "env_box.png")
     environment_figure("tabletop_3dnet", OUT / "env_tabletop_clutter33.png")

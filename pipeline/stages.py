@@ -85,7 +85,7 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
             _CHECKERS.move_to_end(cache_key)
             return _CHECKERS[cache_key]
     geometry = scene_geometry(scene)
-    meshes = [geometry.obstacle_mesh()] + geometry.object_meshes_world()
+    meshes = geometry.obstacle_parts() + geometry.object_meshes_world()  # tabletop, box: one part, the mesh
     model = robot_model(scene, device)
     if name == "exact":
         checker = RobotCollisionChecker(model, meshes)

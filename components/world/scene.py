@@ -37,6 +37,14 @@ class SceneGeometry:
     def obstacle_mesh(self) -> trimesh.Trimesh:
         return trimesh.Trimesh(self.obstacle_vertices.astype(np.float64), self.obstacle_faces, process=False)
 
+    def obstacle_parts(self) -> list[trimesh.Trimesh]:
+        """The obstacle as its connected parts (varied_tabletop: the table and each distractor) for the
+        collision checker, whose distance field is cheap for convex parts; one part: the mesh itself."""
+        return _parts(self.obstacle_mesh())
+
+    def reference_obstacle_parts(self) -> list[trimesh.Trimesh]:
+        return _parts(self.reference_obstacle_mesh())
+
     def reference_obstacle_mesh(self) -> trimesh.Trimesh:
         """The nominal environment's mesh; the obstacle's own where the scene has none apart."""
         if self.reference_obstacle_vertices is None or self.reference_obstacle_faces is None:
@@ -46,3 +54,8 @@ class SceneGeometry:
 
     def object_meshes_world(self) -> list[trimesh.Trimesh]:
         return [o.mesh_world() for o in self.objects]
+
+
+def _parts(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
+    parts = mesh.split(only_watertight=False) if len(mesh.faces) else []
+    return [mesh] if len(parts) <= 1 else list(parts)

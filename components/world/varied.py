@@ -15,7 +15,7 @@ objects, their placement, then the distractors. Config (the Hydra `environment` 
      "table": {"depth": 0.8, "width": 1.0, "thickness": 0.05, "near_x_range": [0.22, 0.38],
                "top_z_range": [-0.15, 0.15], "yaw_deg_range": [-25, 25]},
      "placement": {"x_range": [0.06, 0.5], "y_range": [-0.3, 0.3]},     # table frame
-     "obstacles": {"count_range": [1, 3], "shapes": ["box", "cylinder", "bottle"],
+     "obstacles": {"count_range": [2, 4], "shapes": ["box", "cylinder", "bottle"],
                    "width_range": [0.04, 0.10], "height_range": [0.12, 0.30], "max_top_z": 0.45,
                    "front_share": 0.6, "front_spread_deg": 20, "gap_range": [0.01, 0.06]},
      "workspace": {"center": [0.0, 0.0, 0.333], "radius": 0.8},
@@ -28,8 +28,9 @@ robot, its direction within +-front_spread_deg of the line to the robot), otherw
 right of that line), its bounding disc gap_range away from the target's. Distractors keep `clearance`
 from every target and from each other (FCL) and stand inside the top. Their tops stay below max_top_z
 (world z; the Panda's fingertips are at z 0.478 in q_start, so the start is never in collision).
-Distractors are part of the obstacle mesh (the manifold3d union of the table and them, world frame):
-rendered and collision-checked, never grasp targets.
+Distractors are part of the obstacle mesh (world frame; the table and each distractor one closed mesh,
+concatenated, each distractor reaching 1 mm into the table): rendered and collision-checked, never
+grasp targets.
 
 The reference obstacle (SceneGeometry.reference_obstacle_*) is the table at the middle of each range
 with no distractors: the environment a scene-blind labeller would assume.
@@ -296,10 +297,15 @@ class VariedTabletop:
                                        "y_range, environment.obstacles.count_range / width_range / gap_range or "
                                        "environment.clearance, or raise environment.max_attempts / "
                                        "environment.restarts)") from None
-        solids = [_table_solid(table, world_from_table)]
-        solids += [d.solid.transform(_affine(world_from_table)) for d in distractors]
-        union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add) if len(solids) > 1 else solids[0]
-        obstacle_vertices, obstacle_faces = _solid_arrays(union)
+        # One closed mesh per solid, concatenated, not their boolean union: the collision checker's
+        # distance field takes a cheap exact-side bound for each convex part (the table, boxes,
+        # cylinders), while a non-convex union costs ~5 s of surface sampling per scene
+        # (SceneGeometry.obstacle_parts() splits them again). The distractors reach SINK into the table.
+        parts = [_solid_arrays(_table_solid(table, world_from_table))]
+        parts += [_solid_arrays(d.solid.transform(_affine(world_from_table))) for d in distractors]
+        offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+        obstacle_vertices = np.concatenate([v for v, _ in parts])
+        obstacle_faces = np.concatenate([f + o for (_, f), o in zip(parts, offsets)]).astype(np.int32)
         reference_vertices, reference_faces = self.reference_arrays()
         scene_objects = [SceneObject(id=inst.id, cls=inst.cls, split=inst.split,
                                      vertices=np.array(obj.vertices, dtype=np.float32),

@@ -13,7 +13,7 @@ placement:  # target origins, table frame
   x_range: [0.06, 0.5]
   y_range: [-0.3, 0.3]
 obstacles:  # distractors: obstacle mesh, never grasp targets
-  count_range: [1, 3]
+  count_range: [2, 4]
   shapes: [box, cylinder, bottle]
   width_range: [0.04, 0.10]  # box sides, cylinder / bottle diameters
   height_range: [0.12, 0.30]
