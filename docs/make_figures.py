@@ -106,12 +106,10 @@ def varied_figure(experiment: str, out: Path, seeds=(0, 1, 2, 3, 4)):
             draw_mesh(ax, geometry.obstacle_mesh(), (0.75, 0.62, 0.45))
             for j, mesh in enumerate(geometry.object_meshes_world()):
                 draw_mesh(ax, mesh, plt.get_cmap("tab10")(j % 10))
-            eye = camera.world_from_camera[:3, 3]
-            ax.scatter([0, eye[0]], [0, eye[1]], [0, eye[2]], color="k", s=20)
+            ax.scatter([0], [0], [0], color="k", s=20)
             ax.text(0, 0, 0.03, "robot base", fontsize=7)
-            ax.text(*eye, " head camera", fontsize=7)
-            ax.view_init(elev=25, azim=-55)
-            set_equal(ax, np.array([-0.1, -0.6, -0.2]), np.array([1.2, 0.6, 1.2]))
+            ax.view_init(elev=35, azim=-30)
+            set_equal(ax, np.array([0.0, -0.45, -0.2]), np.array([0.9, 0.45, 0.3]))
             ax.set_title(f"scene {seed}: {pose}", fontsize=8)
         ax = fig.add_subplot(2, 3, k + 2)
         depth = depth_image(geometry, camera)
