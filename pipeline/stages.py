@@ -34,7 +34,12 @@ def scene_geometry(scene: ArtifactView):
     poses = scene["object_poses"]
     objects = [SceneObject(o["id"], o["class"], o["split"], scene[f"meshes/{i}/vertices"],
                            scene[f"meshes/{i}/faces"], poses[i]) for i, o in enumerate(scene.attrs["objects"])]
-    return SceneGeometry(scene.attrs["environment"], objects, scene["obstacle/vertices"], scene["obstacle/faces"])
+    reference = {}
+    if "reference_obstacle/vertices" in scene:  # environments that vary per scene (varied_tabletop)
+        reference = {"reference_obstacle_vertices": scene["reference_obstacle/vertices"],
+                     "reference_obstacle_faces": scene["reference_obstacle/faces"]}
+    return SceneGeometry(scene.attrs["environment"], objects, scene["obstacle/vertices"], scene["obstacle/faces"],
+                         **reference)
 
 
 def scene_camera(scene: ArtifactView):
@@ -80,7 +85,7 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
             _CHECKERS.move_to_end(cache_key)
             return _CHECKERS[cache_key]
     geometry = scene_geometry(scene)
-    meshes = [geometry.obstacle_mesh()] + geometry.object_meshes_world()
+    meshes = geometry.obstacle_parts() + geometry.object_meshes_world()  # tabletop, box: one part, the mesh
     model = robot_model(scene, device)
     if name == "exact":
         checker = RobotCollisionChecker(model, meshes)
@@ -296,11 +301,11 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     reachable = np.zeros(m, dtype=bool)
     reason = np.zeros(m, dtype=np.uint8)
     started = time.perf_counter()
-    reference_mesh = geometry.reference_obstacle_mesh()
+    reference_parts = geometry.reference_obstacle_parts()  # tabletop, box: one part, the obstacle itself
     object_meshes = geometry.object_meshes_world()
     for i in np.unique(owner):
         rows = np.flatnonzero(owner == i)
-        checker = RobotCollisionChecker(model, [reference_mesh, object_meshes[int(i)]])
+        checker = RobotCollisionChecker(model, reference_parts + [object_meshes[int(i)]])
         pruned = prune_gripper(checker, poses[rows])
         subset = None if candidates is None else (candidates[0][rows], candidates[1][rows])
         result, _ = _checker_labels(name, planner, checker, q_start, q[rows], ok[rows], pruned, subset)

@@ -45,6 +45,7 @@ def validate_config(config: dict) -> None:
         if not (isinstance(value, (int, float)) and 0 < value < 180):
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
     _validate_model(config)
+    _validate_environment(config)
     _validate_store(config)
     _validate_executor(config)
     _validate_robot(config)
@@ -63,6 +64,21 @@ def _validate_model(config: dict) -> None:
         raise ConfigError(f"model / train / loss: {err}") from None
     if not isinstance(select(config, "model").get("blank_depth", False), bool):
         raise ConfigError(f"model.blank_depth={select(config, 'model')['blank_depth']!r}: must be true or false")
+
+
+def _validate_environment(config: dict) -> None:
+    """Every environment (each part of a mixed one) builds from its config: the environments' from_dict
+    checks name the `environment.<key>` and its value; here they fail before any task runs."""
+    from components.world.environment import make_environment
+
+    environment = select(config, "environment")
+    parts = environment.get("parts") if isinstance(environment, dict) else None
+    for name, part in (parts.items() if isinstance(parts, dict) else [(None, environment)]):
+        try:
+            make_environment(part)
+        except ValueError as err:
+            where = f" (environment.parts.{name})" if name is not None else ""
+            raise ConfigError(f"{err}{where}") from err
 
 
 def _validate_store(config: dict) -> None:

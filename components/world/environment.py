@@ -19,7 +19,8 @@ from components.world.scene import SceneGeometry
 # A scene belongs to train or test (validation scenes are train-split scenes with objects of the val pool).
 SCENE_SPLITS = ("train", "test")
 
-BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop", "box": "components.world.box"}
+BUILTIN_ENVIRONMENT_MODULES = {"tabletop": "components.world.tabletop", "box": "components.world.box",
+                               "varied_tabletop": "components.world.varied"}
 
 
 class Environment(Protocol):
