@@ -414,7 +414,7 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
     return {k: (None if v is None else np.concatenate(v) if v else np.zeros(0)) for k, v in out.items()}
 
 
-@register("evaluate", "3", reads=("evaluate",),
+@register("evaluate", "4", reads=("evaluate",),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
           per_scene=False)
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:

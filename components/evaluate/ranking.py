@@ -81,12 +81,13 @@ def calibrate_threshold(p, y, mask, target_safety: float = 0.95, min_predicted: 
     tp = np.cumsum(labels)[distinct].astype(np.float64)
     predicted = distinct + 1.0
     precision = tp / predicted
-    bound = wilson_lower_bound(tp, predicted, confidence_z) if confidence_z > 0 else precision
-    # The worst bound among the thresholds at or above distinct score i that predict enough proposals (the
-    # few top-scored ones alone say too little to veto every threshold below them).
+    # The worst precision among the thresholds at or above distinct score i that predict enough proposals
+    # (the few top-scored ones alone say too little to veto every threshold below them).
     enough = predicted >= min_predicted
-    suffix_ok = np.minimum.accumulate(np.where(enough, bound, np.inf)) >= target_safety
+    suffix_ok = np.minimum.accumulate(np.where(enough, precision, np.inf)) >= target_safety
     ok = suffix_ok & enough
+    if confidence_z > 0:  # and at the chosen threshold itself, the confidence bound too
+        ok &= wilson_lower_bound(tp, predicted, confidence_z) >= target_safety
     if not ok.any():
         return SafetyCalibration(target_safety, None, None, None)
     i = int(np.flatnonzero(ok)[-1])
