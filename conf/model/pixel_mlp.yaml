@@ -4,5 +4,5 @@
 name: pixel_mlp
 arch: pixel_mlp
 width: 0.25  # unused by this architecture (kept so that model.width overrides apply to every model)
-pixel_hidden: 128
+pixel_hidden: 64
 blank_depth: false
