@@ -21,7 +21,9 @@ device: cpu  # cpu | cuda: where IK and training run (never part of a key for th
 store:
   root: ${hydra:runtime.cwd}/store  # a folder, or an fsspec URL every worker reaches (s3://bucket/prefix, ...)
   storage_options: {}  # passed to fsspec for a URL root (credentials come from the usual environment)
-  verify: true  # re-hash cached artifacts before trusting them; a corrupt one is moved aside and recomputed
+  verify: true  # re-hash a cached artifact before a computing task reads it; a corrupt one is moved aside and
+  #               recomputed. Cached artifacts nothing reads get a cheap check (metadata, no array read)
+  audit: false  # true: re-hash every cached artifact, read or not (a full check of the store)
   clean_tmp_after_s: 3600  # remove temp leftovers (.tmp-*) of killed runs older than this; null keeps them
 
 scene:

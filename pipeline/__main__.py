@@ -13,22 +13,25 @@ from omegaconf import DictConfig, OmegaConf
 from pipeline.execute import ExecutorError, Runtime, TaskFailed, run_tasks, stage_summary, thread_counts
 from pipeline.graph import build_tasks
 from pipeline.store import Store, StoreError
-from pipeline.validate import ConfigError, validate_config
+from pipeline.validate import ConfigError, validate_config, validate_robot
 
 
 def run(config: dict, run_dir: Path) -> dict:
     """Validate, build the graph, execute, write the manifest; returns the manifest."""
     import pipeline.stages  # noqa: F401  (registers the stages)
 
-    validate_config(config)
+    validate_config(config, robot=False)
     store_cfg = config["store"]
     store = Store(store_cfg["root"], store_cfg.get("storage_options") or {})
-    store.prepare(clean_tmp_after_s=store_cfg.get("clean_tmp_after_s", 3600))
     tasks = build_tasks(config)
+    if bool(store_cfg.get("audit", False)) or not all_cached(store, tasks):
+        validate_robot(config)  # before the store is touched; needless (and ~4 s) when nothing computes
+    store.prepare(clean_tmp_after_s=store_cfg.get("clean_tmp_after_s", 3600))
     executor = config["executor"]
     runtime = Runtime(store_root=str(store.root), device=str(config["device"]), log_dir=str(run_dir / "logs"),
                       storage_options=store_cfg.get("storage_options") or {},
-                      verify=bool(store_cfg.get("verify", True)), aggregate_device=executor.get("train_device"),
+                      verify=bool(store_cfg.get("verify", True)), audit=bool(store_cfg.get("audit", False)),
+                      aggregate_device=executor.get("train_device"),
                       **thread_counts(executor))
     started = time.perf_counter()
     timings: dict = {}
@@ -53,6 +56,15 @@ def run(config: dict, run_dir: Path) -> dict:
               f"{_fmt(metrics['safety'])}  recall {_fmt(metrics.get('recall'))}  "
               f"proposals {metrics['n_proposals']}  ({manifest['seconds']:.1f} s)")
     return manifest
+
+
+def all_cached(store: Store, tasks) -> bool:
+    """Whether every task's artifact passes the cheap check (stops at the first that does not). A store in
+    a foreign format, or one that cannot be read, counts as not cached: `store.prepare` then names the problem."""
+    try:
+        return all(store.check(task.stage, task.key) == [] for task in tasks)
+    except (StoreError, OSError):
+        return False
 
 
 def proposal_warnings(store: Store, records: list[dict]) -> list[str]:

@@ -19,6 +19,7 @@ import dask.threaded
 from dask.diagnostics import ProgressBar
 
 from pipeline.graph import Task
+from pipeline.plan import plan_tasks, task_record
 from pipeline.stage import STAGES, RunContext
 from pipeline.store import CorruptArtifact, Store
 
@@ -41,7 +42,8 @@ class Runtime:
     threads_aggregate: int  # torch threads of train / evaluate; 0 = the worker's cores
     log_dir: str | None
     storage_options: dict = field(default_factory=dict)
-    verify: bool = True  # re-hash a cached artifact before trusting it (a corrupt one is moved aside and recomputed)
+    verify: bool = True  # re-hash a cached artifact a computing task reads (a corrupt one is moved aside, recomputed)
+    audit: bool = False  # re-hash every cached artifact, read or not (see pipeline/plan.py)
     aggregate_device: str | None = None  # device of train / evaluate (None = device)
 
 
@@ -94,23 +96,24 @@ def _threads(runtime: Runtime, per_scene: bool) -> int:
 
 
 def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
-    """Compute one artifact unless the store already holds it. Runs in a worker; plain data in and out."""
+    """Compute one artifact unless the store already holds it. Runs in a worker; plain data in and out.
+
+    The plan (pipeline/plan.py) sends here only the tasks it found missing or corrupt, so the cheap check
+    below finds nothing, unless another run on the same store wrote the artifact since (then it is used)."""
     import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
 
     store = Store(runtime.store_root, runtime.storage_options)
     start = time.perf_counter()
-    record = {"stage": task.stage, "key": task.key, "path": str(store.path(task.stage, task.key)),
-              "split": task.split, "scene": task.scene, "environment": task.environment, "role": task.role}
+    record = task_record(task, store)
     worker = _worker_address()
     if worker is not None:
         record["worker"] = worker
     where = f"stage {task.stage!r}" + (f" ({task.split} scene {task.scene})" if task.split else "")
     try:
-        if store.exists(task.stage, task.key):
-            # Metadata is always read (format, names); with verify every array is re-hashed too.
-            problems = store.problems(task.stage, task.key, full=runtime.verify)
-            if not problems:
-                return {**record, "status": "cached", "seconds": time.perf_counter() - start}
+        problems = store.check(task.stage, task.key)
+        if problems == []:
+            return {**record, "status": "cached", "seconds": time.perf_counter() - start}
+        if problems:
             moved = store.quarantine(task.stage, task.key)
             print(f"warning: {store.path(task.stage, task.key)} is corrupt ({'; '.join(problems)}); "
                   f"moved aside to {moved}, recomputing", file=_real_stderr(), flush=True)
@@ -139,8 +142,9 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     except TaskFailed:
         raise
     except CorruptArtifact as err:
-        raise TaskFailed(f"{where} refused a corrupt input: {err}; run with store.verify=true to recompute it, "
-                         "or delete it") from err
+        # With verify the plan re-hashed this input before the run: it changed since (another writer)
+        hint = "run again to recompute it" if runtime.verify else "run with store.verify=true to recompute it"
+        raise TaskFailed(f"{where} refused a corrupt input: {err}; {hint}, or delete it") from err
     except Exception as err:
         detail = "".join(traceback.format_exception_only(type(err), err)).strip()
         raise TaskFailed(f"{where} failed: {detail}") from err
@@ -169,13 +173,15 @@ def _collect(*records: dict) -> list[dict]:
 
 def build_graph(tasks: list[Task], runtime: Runtime, executor: dict):
     """The one Dask graph every executor runs: a node per Task (dependencies follow the artifact inputs)
-    plus "collect". Aggregate tasks (train, evaluate) sit in their own layer, annotated with
+    plus "collect". Inputs outside `tasks` are taken as done (the plan found them cached). Aggregate tasks (train, evaluate) sit in their own layer, annotated with
     `executor.train_resources` (dask.distributed routes them to a worker that offers those resources)."""
     from dask.highlevelgraph import HighLevelGraph, MaterializedLayer
 
     per_scene, aggregate = {}, {}
+    ids = {task.id for task in tasks}
     for task in tasks:
-        deps = [f"{stage}-{key}" for stage, key in task.inputs.values()]
+        # an input outside the list is settled already (cached): nothing to wait for
+        deps = [f"{stage}-{key}" for stage, key in task.inputs.values() if f"{stage}-{key}" in ids]
         (per_scene if STAGES[task.stage].per_scene else aggregate)[task.id] = (run_task, task, runtime, *deps)
     resources = executor.get("train_resources") or None
     layers = {"labels": MaterializedLayer(per_scene),
@@ -194,12 +200,33 @@ def _preload(stage_names: tuple[str, ...]) -> float:
 
 def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool = True,
               timings: dict | None = None) -> list[dict]:
-    """Run the graph; `timings` (if given) receives `preload_seconds`: the workers' module imports before
-    the first task (in this process for local executors; the slowest worker for distributed ones)."""
+    """Plan (pipeline/plan.py: which tasks compute, settled from the store before anything runs), then run
+    the graph of the tasks that compute; one record per task, in the order of `tasks`. `timings` (if
+    given) receives `plan_seconds` and `preload_seconds`: the workers' module imports before the first
+    task (in this process for local executors; the slowest worker for distributed ones; 0 when nothing
+    computes: then no executor starts at all)."""
+    timings = timings if timings is not None else {}
+    store = Store(runtime.store_root, runtime.storage_options)
+    plan = plan_tasks(tasks, store, verify=runtime.verify, audit=runtime.audit, threads=os.cpu_count() or 1)
+    timings["plan_seconds"] = plan.seconds
+    computed = {}
+    if plan.compute:
+        computed = {(r["stage"], r["key"]): r for r in _run_graph(plan.compute, runtime, executor, progress, timings)}
+    else:
+        timings["preload_seconds"] = 0.0
+    records = []
+    for task in tasks:
+        record = plan.cached.get(task.id) or computed[(task.stage, task.key)]
+        if task.id in plan.repaired:
+            record = {**record, "repaired": plan.repaired[task.id]}
+        records.append(record)
+    return records
+
+
+def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool, timings: dict) -> list[dict]:
     graph = build_graph(tasks, runtime, executor)
     kind = executor.get("name", "threads")
     stage_names = tuple(dict.fromkeys(t.stage for t in tasks))
-    timings = timings if timings is not None else {}
     if kind == "distributed":
         with open_cluster(executor) as client:
             timings["preload_seconds"] = max(client.run(_preload, stage_names).values(), default=0.0)

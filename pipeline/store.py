@@ -130,7 +130,7 @@ class Store:
             if self.url:
                 return self.fs.cat_file(self._fspath(rel))
             return (self.root / rel).read_bytes()
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # the latter: a file where a folder should be
             return None
 
     def _check_marker(self) -> None:
@@ -313,6 +313,40 @@ class Store:
             except CorruptArtifact:  # unreadable chunk or missing node: as bad as an altered one
                 bad.append(name)
         return bad
+
+    def check(self, stage: str, key: str) -> list[str] | None:
+        """The cheap completeness check of a cached artifact, reading no array: None when it does not exist,
+        else what is wrong with it ([] when it looks complete). Reads the group's zarr.json alone (no zarr
+        machinery: ~0.1 ms against ~2 ms for opening the group) and, on a local store, stats each array's
+        metadata file. The `checksums` attribute is the completion marker: it is written last, into a group
+        that appears under its final name only when complete (see `write`). Altered or truncated chunks
+        are not seen here: `problems(full=True)` re-hashes the arrays. An incompatible store format raises
+        StoreError, as in `open`."""
+        path = self.path(stage, key)
+        raw = self._read_bytes(f"{stage}/{key}/zarr.json")
+        if raw is None:
+            return None
+        try:
+            meta = json.loads(raw)
+            attrs = meta["attributes"] if meta.get("node_type") == "group" and meta.get("zarr_format") == 3 else None
+        except (ValueError, KeyError, AttributeError, TypeError) as err:
+            return [f"artifact {path} is unreadable ({type(err).__name__}: {err})"]
+        if not isinstance(attrs, dict):
+            return [f"artifact {path} is not a Zarr v3 group with attributes"]
+        if attrs.get("store_format") != STORE_FORMAT:
+            raise StoreError(f"artifact {path} was written with store format {attrs.get('store_format')!r}; "
+                             f"this version reads format {STORE_FORMAT}: use a new store.root or delete it")
+        found = []
+        if attrs.get("stage") not in (None, stage) or attrs.get("key") not in (None, key):
+            found.append(f"attrs name {attrs.get('stage')}/{attrs.get('key')}, not {stage}/{key}")
+        checksums = attrs.get("checksums")
+        if not isinstance(checksums, dict):
+            return found + [f"artifact {path} has no checksums attribute"]
+        if not self.url:  # one stat per array; on an object store each would be a request, and zarr.json
+            # is moved into place last there, so its presence already says the arrays are
+            found += [f"array {name!r} is missing" for name in sorted(checksums)
+                      if not (path / name / "zarr.json").is_file()]
+        return found
 
     def problems(self, stage: str, key: str, full: bool) -> list[str]:
         """What is wrong with an existing artifact ([] when sound). Always reads its metadata (cheap: one

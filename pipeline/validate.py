@@ -18,7 +18,10 @@ def _positive_int(config: dict, path: str, allow_zero: bool = False) -> None:
         raise ConfigError(f"{path}={value!r}: must be {need}")
 
 
-def validate_config(config: dict) -> None:
+def validate_config(config: dict, robot: bool = True) -> None:
+    """robot=False leaves out `validate_robot` (it imports torch and trimesh and loads every collision
+    mesh, ~4 s): a run whose every artifact is cached never reads the robot, and calls it only when
+    something computes."""
     for path in ("scene.n_objects", "scene.n_train", "scene.n_test", "camera.width", "camera.height",
                  "train.max_epochs", "train.batch_size"):
         _positive_int(config, path)
@@ -46,7 +49,8 @@ def validate_config(config: dict) -> None:
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
     _validate_store(config)
     _validate_executor(config)
-    _validate_robot(config)
+    if robot:
+        validate_robot(config)
 
 
 def _validate_store(config: dict) -> None:
@@ -68,6 +72,8 @@ def _validate_store(config: dict) -> None:
                               "tasks in others (use executor=threads or sync, or a shared folder / URL)")
     if not isinstance(store.get("verify", True), bool):
         raise ConfigError(f"store.verify={store.get('verify')!r}: must be true or false")
+    if not isinstance(store.get("audit", False), bool):
+        raise ConfigError(f"store.audit={store.get('audit')!r}: must be true or false")
     options = store.get("storage_options") or {}
     if not isinstance(options, dict):
         raise ConfigError(f"store.storage_options={options!r}: must be a mapping")
@@ -116,7 +122,7 @@ def _validate_executor(config: dict) -> None:
         raise ConfigError(f"executor.connect_timeout_s={timeout!r}: must be a positive number of seconds")
 
 
-def _validate_robot(config: dict) -> None:
+def validate_robot(config: dict) -> None:
     """The URDF and its collision meshes exist and load (before any task runs, not in the scene stage)."""
     import numpy as np
     import trimesh

@@ -197,6 +197,9 @@ def _corrupt(store: Path, first: dict, which=("encode", "render", "grasps")) -> 
 
 
 def test_corrupt_artifacts_are_detected_and_recomputed(tmp_path, reference):
+    """A cached artifact nothing reads gets the cheap check alone: broken metadata (grasps) is caught and
+    recomputed, altered chunks (encode, render) are not read, so not seen. Once train must recompute, it
+    reads encode: re-hashed, found corrupt, recomputed; that reads render: re-hashed too, recomputed."""
     ref_store, expected, first = reference
     store = tmp_path / "store"
     shutil.copytree(ref_store, store)
@@ -208,11 +211,38 @@ def test_corrupt_artifacts_are_detected_and_recomputed(tmp_path, reference):
     proc = ok(run(tmp_path / "run", store))  # store.verify=true is the default
     again = manifest(tmp_path / "run")
     repaired = {(t["stage"], t["key"]) for t in again["tasks"] if t["status"] == "computed"}
+    assert repaired == {("grasps", hit["grasps"])}, repaired
+    assert f"grasps/{hit['grasps']} is corrupt" in proc.stderr and "encode/" not in proc.stderr
+    for task in first["tasks"]:
+        if task["stage"] in ("train", "evaluate"):
+            shutil.rmtree(store / task["stage"] / task["key"])
+    proc = ok(run(tmp_path / "run2", store))
+    again = manifest(tmp_path / "run2")
+    computed = {(t["stage"], t["key"]) for t in again["tasks"] if t["status"] == "computed"}
+    assert computed == {("encode", hit["encode"]), ("render", hit["render"])} | {
+        (t["stage"], t["key"]) for t in first["tasks"] if t["stage"] in ("train", "evaluate")}, computed
+    assert all("repaired" in t for t in again["tasks"] if t["stage"] in ("encode", "render") and
+               t["status"] == "computed")
+    for stage in hit:
+        if stage != "grasps":
+            assert f"{stage}/{hit[stage]} is corrupt" in proc.stderr
+        assert list((store / stage).glob(f".corrupt-{hit[stage]}-*")), "the corrupt copy was not kept aside"
+    assert again["metrics"] == first["metrics"]
+    assert_same_store(store, expected)
+
+
+def test_audit_rehashes_every_cached_artifact(tmp_path, reference):
+    ref_store, expected, first = reference
+    store = tmp_path / "store"
+    shutil.copytree(ref_store, store)
+    hit = _corrupt(store, first)
+    proc = ok(run(tmp_path / "run", store, "store.audit=true"))
+    again = manifest(tmp_path / "run")
+    repaired = {(t["stage"], t["key"]) for t in again["tasks"] if t["status"] == "computed"}
     assert repaired == set(hit.items()), repaired
     assert all("repaired" in t for t in again["tasks"] if t["status"] == "computed")
     for stage in hit:
         assert f"{stage}/{hit[stage]} is corrupt" in proc.stderr
-        assert list((store / stage).glob(f".corrupt-{hit[stage]}-*")), "the corrupt copy was not kept aside"
     assert again["metrics"] == first["metrics"]
     assert_same_store(store, expected)
 
