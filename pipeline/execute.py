@@ -173,22 +173,41 @@ def _collect(*records: dict) -> list[dict]:
 
 def build_graph(tasks: list[Task], runtime: Runtime, executor: dict):
     """The one Dask graph every executor runs: a node per Task (dependencies follow the artifact inputs)
-    plus "collect". Inputs outside `tasks` are taken as done (the plan found them cached). Aggregate tasks (train, evaluate) sit in their own layer, annotated with
-    `executor.train_resources` (dask.distributed routes them to a worker that offers those resources)."""
+    plus "collect". Inputs outside `tasks` are taken as done (the plan found them cached). Aggregate
+    tasks (train, evaluate) sit in their own layer, annotated with `executor.train_resources`
+    (dask.distributed routes them to a worker that offers those resources).
+
+    On one machine (every executor but a joined cluster, `executor.address`) the aggregates also wait for
+    every per-scene task ("labels-done"): train takes all the cores for its torch threads, and a labelling
+    task still running beside it (a val or test scene) oversubscribes them. OpenMP threads that spin at
+    their barriers while a core is taken made a training step 2-3x slower (benchmarks/bench_train_step.py,
+    docs/benchmarks.md), which costs far more than the overlap gains."""
     from dask.highlevelgraph import HighLevelGraph, MaterializedLayer
 
     per_scene, aggregate = {}, {}
     ids = {task.id for task in tasks}
+    barrier = ("labels-done",) if not executor.get("address") and any(STAGES[t.stage].per_scene for t in tasks) \
+        else ()
     for task in tasks:
         # an input outside the list is settled already (cached): nothing to wait for
         deps = [f"{stage}-{key}" for stage, key in task.inputs.values() if f"{stage}-{key}" in ids]
-        (per_scene if STAGES[task.stage].per_scene else aggregate)[task.id] = (run_task, task, runtime, *deps)
+        if STAGES[task.stage].per_scene:
+            per_scene[task.id] = (run_task, task, runtime, *deps)
+        else:
+            aggregate[task.id] = (run_task, task, runtime, *deps, *barrier)
+    if barrier:
+        per_scene["labels-done"] = (_labels_done, *per_scene)
     resources = executor.get("train_resources") or None
     layers = {"labels": MaterializedLayer(per_scene),
               "aggregates": MaterializedLayer(aggregate, annotations={"resources": dict(resources)} if resources else None),
               "collect": MaterializedLayer({"collect": (_collect, *[t.id for t in tasks])})}
     dependencies = {"labels": set(), "aggregates": {"labels"}, "collect": {"labels", "aggregates"}}
     return HighLevelGraph(layers, dependencies)
+
+
+def _labels_done(*records: dict) -> dict:
+    """The barrier node: its value is passed to the aggregates' run_task as one more (ignored) upstream."""
+    return {"stage": "labels-done", "n": len(records)}
 
 
 def _preload(stage_names: tuple[str, ...]) -> float:
