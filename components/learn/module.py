@@ -77,10 +77,15 @@ class ReachabilityModule(L.LightningModule):
     """
 
     def __init__(self, model_config: dict, lr: float, momentum: float, weight_decay: float, alpha: float,
-                 gamma: float, targeted: bool):
+                 gamma: float, targeted: bool, channels_last: bool = False):
         super().__init__()
         self.save_hyperparameters()  # written to the CSV logger's hparams.yaml
         self.model = VGG16FCN(**model_config)
+        # channels_last (NHWC) lets oneDNN run the convolutions and BatchNorms without reordering the
+        # tensors around each one: ~15% off a CPU step. Same weights at init; the layout changes only
+        # the order of float sums, so a run is as deterministic as before (bit-identical when repeated).
+        self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
+        self.model.to(memory_format=self.memory_format)
         self.history: list[dict] = []
         self._train_loss_sum = 0.0
         self._train_scenes = 0
@@ -88,6 +93,11 @@ class ReachabilityModule(L.LightningModule):
         self._val_scenes = 0
         self._val_counts = torch.zeros(4, dtype=torch.long)  # tp, fp, tn, fn
         self._pending_val: dict = {}
+        # keep_best: the history key ("val_loss", "val_accuracy", ...) whose best epoch's weights are kept
+        # in best_state (a copy, on CPU): the lowest for a loss, the highest otherwise; NaN never wins.
+        self.keep_best: str | None = None
+        self.best_epoch: int | None = None
+        self.best_state: dict[str, Tensor] | None = None
 
     def forward(self, x: Tensor) -> Tensor:
         return self.model(x)  # [B, 1, H, W] logits
@@ -99,7 +109,7 @@ class ReachabilityModule(L.LightningModule):
 
     def training_step(self, batch, batch_idx: int) -> Tensor:
         x, y, mask = batch  # [B, 8, H, W] float32, [B, H, W] uint8, [B, H, W] bool
-        logits = self.model(x)[:, 0]  # [B, H, W]
+        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0]  # [B, H, W]
         loss = self._loss(logits, y, mask)
         n = x.shape[0]
         self.log("train_loss", loss, on_step=True, on_epoch=True, batch_size=n)
@@ -109,7 +119,7 @@ class ReachabilityModule(L.LightningModule):
 
     def validation_step(self, batch, batch_idx: int) -> None:
         x, y, mask = batch
-        logits = self.model(x)[:, 0]  # [B, H, W]
+        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0]  # [B, H, W]
         loss = self._loss(logits, y, mask)
         n = x.shape[0]
         self.log("val_loss", loss, on_step=False, on_epoch=True, batch_size=n)
@@ -141,6 +151,17 @@ class ReachabilityModule(L.LightningModule):
         entry.update(self._pending_val)
         self.history.append(entry)
         self._train_loss_sum, self._train_scenes, self._pending_val = 0.0, 0, {}
+        if self.keep_best is not None and self._improves(entry.get(self.keep_best)):
+            self.best_epoch = entry["epoch"]
+            self.best_state = {k: v.detach().to("cpu", copy=True) for k, v in self.model.state_dict().items()}
+
+    def _improves(self, value) -> bool:
+        if value is None or math.isnan(value):
+            return False
+        if self.best_epoch is None:
+            return True
+        best = next(h[self.keep_best] for h in self.history if h["epoch"] == self.best_epoch)
+        return value < best if self.keep_best.endswith("loss") else value > best
 
     def configure_optimizers(self):
         hp = self.hparams

@@ -104,6 +104,14 @@ class TrainResult:
     seconds: float  # wall time of Trainer.fit
     params: dict = field(default_factory=dict)  # the TrainParams used
     metrics_csv: str | None = None  # the CSV logger's training curves
+    best_epoch: int | None = None  # with keep_best: the epoch whose weights state_dict holds
+    best_metric: str | None = None  # with keep_best: the history key that chose it
+
+    @property
+    def val_history(self) -> list[dict]:
+        """The validation metrics per epoch ({epoch, val_loss, val_accuracy, val_safety, ...}); [] without val."""
+        return [{k: v for k, v in h.items() if k == "epoch" or k.startswith("val_")} for h in self.history
+                if "val_loss" in h]
 
 
 def build_model(model_config: Mapping) -> VGG16FCN:
@@ -145,19 +153,27 @@ def _check_device(device: str) -> str:
 
 @contextmanager
 def _torch_global_state(num_threads: int | None):
-    """Lightning's deterministic=True and set_num_threads are process-wide; put them back afterwards."""
+    """Lightning's deterministic=True and set_num_threads are process-wide; put them back afterwards.
+
+    Inside, torch.utils.deterministic.fill_uninitialized_memory is off: with deterministic algorithms on,
+    torch otherwise fills every torch.empty (each activation and gradient buffer) with NaN, a debugging
+    aid against kernels that read memory they never wrote; no kernel used here does, the weights are the
+    same bit for bit, and the fills cost ~6% of a CPU step (benchmarks/bench_train_step.py)."""
     threads = torch.get_num_threads()
     deterministic = torch.are_deterministic_algorithms_enabled()
     warn_only = torch.is_deterministic_algorithms_warn_only_enabled()
     cudnn_benchmark = torch.backends.cudnn.benchmark
+    fill = torch.utils.deterministic.fill_uninitialized_memory
     if num_threads is not None:
         torch.set_num_threads(num_threads)
+    torch.utils.deterministic.fill_uninitialized_memory = False
     try:
         yield
     finally:
         torch.set_num_threads(threads)
         torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
         torch.backends.cudnn.benchmark = cudnn_benchmark
+        torch.utils.deterministic.fill_uninitialized_memory = fill
 
 
 @contextmanager
@@ -180,13 +196,23 @@ def _quiet_lightning():
             lg.setLevel(level)
 
 
+BEST_METRICS = ("val_loss", "val_accuracy", "val_safety", "val_recall")  # the loss lowest, the others highest
+
+
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
-              val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu") -> TrainResult:
+              val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu",
+              keep_best: bool = False, best_metric: str = "val_loss") -> TrainResult:
     """Train a fresh VGG16FCN on scenes x [N, 8, H, W] float32, y [N, H, W] uint8, mask [N, H, W] bool.
 
     Deterministic: the same inputs, params and device give bit-identical weights on CPU (weights drawn after
     torch.manual_seed(params.seed); epoch shuffles from a generator seeded with params.seed). Training
     curves go to <log_dir>/metrics.csv; no checkpoints are written.
+
+    val: scenes scored after every epoch (one forward pass each, no gradient: a small share of an epoch's
+    time); their metrics are in `history` / `val_history`. keep_best (needs val): return the weights of
+    the epoch with the best `best_metric` (one of BEST_METRICS; ties keep the earlier epoch) instead of
+    the last epoch's, and say which in `best_epoch`. The best weights are a copy kept in memory, not a
+    checkpoint file.
     """
     if not isinstance(params, TrainParams):
         raise TypeError(f"params must be a TrainParams, got {type(params).__name__}")
@@ -194,6 +220,10 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     check_scene_arrays(x, y, mask, "train")
     if val is not None:
         check_scene_arrays(*val, name="val")  # its H, W may differ from the training set's: the net is an FCN
+    if keep_best and val is None:
+        raise ValueError("keep_best=True needs validation scenes (val=...) to choose the best epoch")
+    if best_metric not in BEST_METRICS:
+        raise ValueError(f"best_metric must be one of {BEST_METRICS}, got {best_metric!r}")
     model_config = {"in_channels": int(x.shape[1]), "width": float(params.width)}
     log_dir = os.fspath(log_dir)
     os.makedirs(log_dir, exist_ok=True)
@@ -202,7 +232,8 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         torch.manual_seed(params.seed)  # fixes the weight initialisation
         module = ReachabilityModule(model_config, lr=params.lr, momentum=params.momentum,
                                     weight_decay=params.weight_decay, alpha=params.alpha, gamma=params.gamma,
-                                    targeted=params.targeted)
+                                    targeted=params.targeted, channels_last=device == "cpu")
+        module.keep_best = best_metric if keep_best else None
         data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val)
         logger = CSVLogger(save_dir=log_dir, name="", version="")
         trainer = L.Trainer(accelerator=device, devices=1, max_epochs=params.max_epochs, deterministic=True,
@@ -215,9 +246,15 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         logger.finalize("success")
 
     metrics_csv = os.path.join(logger.log_dir, "metrics.csv")
-    return TrainResult(state_dict=_state_dict_numpy(module.model), model_config=model_config,
+    if keep_best and module.best_state is not None:
+        state = {k: v.numpy().copy() for k, v in module.best_state.items()}
+    else:  # no epoch had a defined best_metric (e.g. val_safety with nothing predicted reachable): the last
+        state = _state_dict_numpy(module.model)
+    return TrainResult(state_dict=state, model_config=model_config,
                        history=list(module.history), seconds=seconds, params=params.to_dict(),
-                       metrics_csv=metrics_csv if os.path.exists(metrics_csv) else None)
+                       metrics_csv=metrics_csv if os.path.exists(metrics_csv) else None,
+                       best_epoch=module.best_epoch if keep_best else None,
+                       best_metric=best_metric if keep_best else None)
 
 
 def _resolve_model(model_or_state, model_config: Mapping | None) -> nn.Module:

@@ -173,3 +173,29 @@ def test_cuda_training_is_deterministic_and_matches_prediction(scenes, val_scene
     p_gpu = predict_proba(a.state_dict, a.model_config, val_scenes[0], device="cuda")
     p_cpu = predict_proba(a.state_dict, a.model_config, val_scenes[0], device="cpu")
     np.testing.assert_allclose(p_gpu, p_cpu, rtol=1e-3, atol=1e-4)
+
+
+def test_keep_best_returns_the_best_epochs_weights(scenes, val_scenes, tmp_path):
+    """The best epoch by val_loss, and its weights bit for bit: a run stopped after that epoch has them
+    (the shuffles of the first epochs do not depend on max_epochs, and validation draws no randomness)."""
+    result = train_fcn(*scenes, small_params(max_epochs=4), tmp_path / "best", val=val_scenes, keep_best=True)
+    losses = [h["val_loss"] for h in result.val_history]
+    assert len(losses) == 4 and [h["epoch"] for h in result.val_history] == [0, 1, 2, 3]
+    assert {"val_accuracy", "val_safety", "val_recall", "val_n_proposals"} <= set(result.val_history[0])
+    assert result.best_metric == "val_loss" and result.best_epoch == int(np.argmin(losses))
+    stopped = train_fcn(*scenes, small_params(max_epochs=result.best_epoch + 1), tmp_path / "stopped", val=val_scenes)
+    assert set(stopped.state_dict) == set(result.state_dict)
+    for name, value in stopped.state_dict.items():
+        np.testing.assert_array_equal(result.state_dict[name], value, err_msg=name)
+    last = train_fcn(*scenes, small_params(max_epochs=4), tmp_path / "last", val=val_scenes)
+    assert last.best_epoch is None and last.history == result.history
+    if result.best_epoch != 3:  # the last epoch's weights differ from the best's
+        assert any(not np.array_equal(last.state_dict[k], result.state_dict[k]) for k in last.state_dict)
+
+
+def test_keep_best_needs_val_and_a_known_metric(scenes, tmp_path):
+    with pytest.raises(ValueError, match="keep_best=True needs validation scenes"):
+        train_fcn(*scenes, small_params(max_epochs=1), tmp_path, keep_best=True)
+    with pytest.raises(ValueError, match="best_metric must be one of"):
+        train_fcn(*scenes, small_params(max_epochs=1), tmp_path, val=scenes, keep_best=True, best_metric="loss")
+    assert train_fcn(*scenes, small_params(max_epochs=1), tmp_path / "noval").val_history == []
