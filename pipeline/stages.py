@@ -359,7 +359,7 @@ MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidd
 
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):
     """TrainParams from the train stage's config subtrees (model, train, loss); also the config check."""
-    from components.learn.train import TrainParams
+    from components.learn.params import TrainParams
 
     model = params["model"]
     unknown = sorted(set(model) - {"name", "width", "blank_depth", *MODEL_ARCHITECTURE_KEYS})

@@ -33,6 +33,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from components.learn.params import ARCHITECTURES
+
 VGG16_BLOCKS: tuple[tuple[int, int], ...] = ((2, 64), (2, 128), (3, 256), (3, 512), (3, 512))  # (n_convs, channels)
 TOTAL_STRIDE = 32  # five 2x2 pools
 MIN_CHANNELS = 4
@@ -197,7 +199,6 @@ def upsample_edge_clamped(transposed_conv, score: Tensor, factor: int) -> Tensor
     return up[..., factor:factor * (h + 1), factor:factor * (w + 1)]
 
 
-ARCHITECTURES = ("vgg16_fcn", "pixel_mlp")
 
 
 def build_model(model_config) -> nn.Module:
