@@ -26,6 +26,13 @@ Two options beside the seed's layout (both off by default, which is the seed's n
 
 `PixelMLP` is the context-free baseline: the same inputs through 1x1 convolutions only, so no output
 pixel can see any other pixel (and hence no other object).
+
+proposal_pixels (both): the per-pixel layers run on the proposal pixels alone (gathered where the theta
+channel, `proposal_channel`, is >= 0; it is -1 elsewhere), so their BatchNorms normalise over proposals.
+Over whole images ~99% of the pixels are background, whose sentinel values (theta = sigma = -1, normal 0)
+swamp the statistics and crush the proposals' own spread (sigma varies by millimetres beside a -1 step):
+a whole-image 1x1 MLP trained like the FCN reached 70.9% on tabletop_mugs, the same MLP on the proposal
+pixels 89.8%. Pixels off-proposal get logit 0; the loss and every metric read proposal pixels only.
 """
 from __future__ import annotations
 
@@ -56,7 +63,7 @@ class VGG16FCN(nn.Module):
     """Fully convolutional reachability net: x [B, in_channels, H, W] (raw units) -> logits [B, 1, H, W]."""
 
     def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
-                 pixel_hidden: int = 64):
+                 pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
@@ -71,6 +78,12 @@ class VGG16FCN(nn.Module):
         self.context_channels = int(context_channels)
         self.pixel_path = bool(pixel_path)
         self.pixel_hidden = int(pixel_hidden)
+        self.proposal_pixels = bool(proposal_pixels)
+        self.proposal_channel = int(proposal_channel)
+        if self.proposal_pixels and not self.pixel_path:
+            raise ValueError("proposal_pixels needs pixel_path=True")
+        if not 0 <= self.proposal_channel < self.in_channels:
+            raise ValueError(f"proposal_channel must index an input channel, got {proposal_channel}")
         k = self.context_channels
         # Raw metres / radians / sentinel values go in; a BatchNorm learns per-channel centring and scale
         # from the data, so no hand-tuned constants are needed (and it stays right if channel ranges change).
@@ -96,7 +109,11 @@ class VGG16FCN(nn.Module):
         self.up2_pool4 = nn.ConvTranspose2d(k, k, 4, stride=2, padding=1, bias=False, groups=k)
         self.register_buffer("up8_kernel", bilinear_kernel(8)[None, None].repeat(k, 1, 1, 1),
                              persistent=False)  # [K, 1, 16, 16]
-        if self.pixel_path:
+        if self.pixel_path and self.proposal_pixels:
+            h = self.pixel_hidden
+            self.pixel = proposal_mlp(self.in_channels, h, 2)
+            self.head = nn.Sequential(nn.Linear(h + k, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h), nn.Linear(h, 1))
+        elif self.pixel_path:
             h = self.pixel_hidden
             self.pixel = nn.Sequential(nn.Conv2d(self.in_channels, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
                                        nn.Conv2d(h, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h))
@@ -123,14 +140,17 @@ class VGG16FCN(nn.Module):
         config = {"in_channels": self.in_channels, "width": self.width}
         if self.pixel_path:  # the seed's layout keeps its two-key config
             config.update(context_channels=self.context_channels, pixel_path=True, pixel_hidden=self.pixel_hidden)
+        if self.proposal_pixels:
+            config.update(proposal_pixels=True, proposal_channel=self.proposal_channel)
         return config
 
     def forward(self, x: Tensor) -> Tensor:
         if x.ndim != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
         h, w = x.shape[-2:]
+        raw = x
         x = self.input_norm(x)  # [B, C, H, W]
-        pixel = self.pixel(x) if self.pixel_path else None  # [B, hidden, H, W], before padding
+        pixel = self.pixel(x) if self.pixel_path and not self.proposal_pixels else None  # [B, hidden, H, W]
         # Pad after normalising so the padding is 0 = the channel mean, i.e. an uninformative value.
         pad_h, pad_w = (-h) % TOTAL_STRIDE, (-w) % TOTAL_STRIDE
         x = F.pad(x, (0, pad_w, 0, pad_h))  # [B, C, Hp, Wp], Hp, Wp multiples of 32
@@ -147,6 +167,11 @@ class VGG16FCN(nn.Module):
         up8 = lambda s: F.conv_transpose2d(s, self.up8_kernel, stride=8, padding=4, groups=s.shape[1])  # noqa: E731
         score = upsample_edge_clamped(up8, score, 8)  # [B, K, Hp, Wp]
         score = score[..., :h, :w]  # [B, K, H, W]
+        if self.proposal_pixels:
+            mask = raw[:, self.proposal_channel] >= 0  # [B, H, W]
+            rows = _gather(raw, mask)  # [P, C]
+            context = _gather(score, mask)  # [P, K]
+            return _scatter(lambda: self.head(torch.cat([self.pixel(rows), context], dim=1)), mask, rows, self.training)
         if pixel is None:
             return score  # [B, 1, H, W]
         return self.head(torch.cat([pixel, score], dim=1))  # [B, 1, H, W]
@@ -157,11 +182,19 @@ class PixelMLP(nn.Module):
     (an MLP applied to each pixel's own channel values), with the FCN's input BatchNorm and its
     conv -> ReLU -> BatchNorm pattern."""
 
-    def __init__(self, in_channels: int = 8, hidden: int = 128, layers: int = 3):
+    def __init__(self, in_channels: int = 8, hidden: int = 128, layers: int = 3, proposal_pixels: bool = False,
+                 proposal_channel: int = 3):
         super().__init__()
         if in_channels < 1 or hidden < 1 or layers < 1:
             raise ValueError(f"in_channels, hidden and layers must be >= 1, got {in_channels}, {hidden}, {layers}")
         self.in_channels, self.hidden, self.layers = int(in_channels), int(hidden), int(layers)
+        self.proposal_pixels, self.proposal_channel = bool(proposal_pixels), int(proposal_channel)
+        if not 0 <= self.proposal_channel < self.in_channels:
+            raise ValueError(f"proposal_channel must index an input channel, got {proposal_channel}")
+        if self.proposal_pixels:  # the same MLP as Linear layers over the gathered proposal pixels
+            self.mlp = nn.Sequential(proposal_mlp(self.in_channels, self.hidden, self.layers),
+                                     nn.Linear(self.hidden, 1))
+            return
         self.input_norm = nn.BatchNorm2d(self.in_channels)
         body: list[nn.Module] = []
         c_in = self.in_channels
@@ -176,12 +209,44 @@ class PixelMLP(nn.Module):
                 nn.init.zeros_(module.bias)
 
     def config(self) -> dict:
-        return {"arch": "pixel_mlp", "in_channels": self.in_channels, "hidden": self.hidden, "layers": self.layers}
+        config = {"arch": "pixel_mlp", "in_channels": self.in_channels, "hidden": self.hidden, "layers": self.layers}
+        if self.proposal_pixels:
+            config.update(proposal_pixels=True, proposal_channel=self.proposal_channel)
+        return config
 
     def forward(self, x: Tensor) -> Tensor:
         if x.ndim != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
+        if self.proposal_pixels:
+            mask = x[:, self.proposal_channel] >= 0  # [B, H, W]
+            rows = _gather(x, mask)  # [P, C]
+            return _scatter(lambda: self.mlp(rows), mask, rows, self.training)
         return self.out(self.body(self.input_norm(x)))  # [B, 1, H, W]
+
+
+def proposal_mlp(in_channels: int, hidden: int, layers: int) -> nn.Sequential:
+    """[P, C] -> [P, hidden]: input BatchNorm, then `layers` x (Linear -> ReLU -> BatchNorm), the FCN's
+    normalise-after-activation pattern, over proposal pixels."""
+    body: list[nn.Module] = [nn.BatchNorm1d(in_channels)]
+    c_in = in_channels
+    for _ in range(layers):
+        body += [nn.Linear(c_in, hidden), nn.ReLU(inplace=True), nn.BatchNorm1d(hidden)]
+        c_in = hidden
+    return nn.Sequential(*body)
+
+
+def _gather(x: Tensor, mask: Tensor) -> Tensor:
+    """x [B, C, H, W], mask [B, H, W] -> [P, C], the channel vectors of the P masked pixels in order."""
+    return x.permute(0, 2, 3, 1)[mask]
+
+
+def _scatter(values_fn, mask: Tensor, rows: Tensor, training: bool) -> Tensor:
+    """Logits [B, 1, H, W]: values_fn() [P, 1] at the masked pixels, 0 elsewhere. A BatchNorm in training
+    needs two proposals at least: a batch with fewer gets 0 everywhere (no gradient from it)."""
+    out = rows.new_zeros(mask.shape)  # [B, H, W]
+    if rows.shape[0] >= 2 or (rows.shape[0] == 1 and not training):
+        out = out.masked_scatter(mask, values_fn()[:, 0])
+    return out[:, None]
 
 
 def upsample_edge_clamped(transposed_conv, score: Tensor, factor: int) -> Tensor:

@@ -17,6 +17,7 @@ class TrainParams:
     pixel_path: bool = False  # vgg16_fcn: a per-pixel path from the inputs joined with the FCN's context
     context_channels: int = 1  # vgg16_fcn with pixel_path: channels of the upsampled context
     pixel_hidden: int = 64  # width of the pixel path (vgg16_fcn) or of the MLP (pixel_mlp)
+    proposal_pixels: bool = False  # the per-pixel layers over proposal pixels only (their BatchNorms too)
     max_epochs: int = 30
     batch_size: int = 5
     lr: float = 0.01
@@ -70,7 +71,7 @@ _FLOAT_FIELDS = {"width", "lr", "momentum", "weight_decay", "alpha", "gamma"}
 
 def _coerce(key: str, value):
     """Config files give ints where floats are meant (lr: 1) and vice versa; accept only lossless cases."""
-    if key in ("targeted", "pixel_path"):
+    if key in ("targeted", "pixel_path", "proposal_pixels"):
         if not isinstance(value, (bool, np.bool_)):
             raise ValueError(f"TrainParams.{key} must be a bool, got {value!r}")
         return bool(value)

@@ -123,10 +123,15 @@ def _quiet_lightning():
 def model_config_for(params: TrainParams, in_channels: int) -> dict:
     """The constructor config of the network `params` describe (the seed's FCN keeps its two keys)."""
     if params.arch == "pixel_mlp":
-        return {"arch": "pixel_mlp", "in_channels": in_channels, "hidden": params.pixel_hidden}
+        config = {"arch": "pixel_mlp", "in_channels": in_channels, "hidden": params.pixel_hidden}
+        if params.proposal_pixels:
+            config["proposal_pixels"] = True
+        return config
     config = {"in_channels": in_channels, "width": float(params.width)}
     if params.pixel_path:
         config.update(context_channels=params.context_channels, pixel_path=True, pixel_hidden=params.pixel_hidden)
+        if params.proposal_pixels:
+            config["proposal_pixels"] = True
     return config
 
 

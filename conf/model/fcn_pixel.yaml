@@ -7,3 +7,4 @@ pixel_path: true
 context_channels: 16
 pixel_hidden: 64
 blank_depth: false
+proposal_pixels: true  # the pixel path and head over proposal pixels only (their BatchNorms too)

@@ -6,3 +6,4 @@ arch: pixel_mlp
 width: 0.25  # unused by this architecture (kept so that model.width overrides apply to every model)
 pixel_hidden: 64
 blank_depth: false
+proposal_pixels: true  # the MLP over proposal pixels only (BatchNorm statistics of proposals, not background)

@@ -109,3 +109,30 @@ def test_pixel_path_model_sees_its_neighbourhood_and_keeps_the_seed_default():
         VGG16FCN(context_channels=4)
     with pytest.raises(ValueError, match="arch"):
         build_model({"arch": "resnet", "in_channels": 8})
+
+
+@pytest.mark.parametrize("config", [
+    {"arch": "pixel_mlp", "in_channels": 8, "hidden": 16, "proposal_pixels": True},
+    {"in_channels": 8, "width": 0.125, "pixel_path": True, "context_channels": 4, "pixel_hidden": 8,
+     "proposal_pixels": True}])
+def test_proposal_pixel_layers_read_proposals_only(config):
+    from components.learn.fcn import build_model
+
+    torch.manual_seed(0)
+    model = build_model(config)
+    x = torch.randn(2, 8, 40, 48)
+    x[:, 3] = -1.0  # theta: -1 off-proposal
+    mask = torch.zeros(2, 40, 48, dtype=torch.bool)
+    mask[:, 5:9, 10:20] = True
+    x[:, 3][mask] = 1.0
+    model(x).sum().backward()  # training mode: BatchNorm over the 80 proposal pixels
+    model.eval()
+    with torch.no_grad():
+        a = model(x)
+        changed = x.clone()
+        changed[:, 1:3][~mask[:, None].expand(-1, 2, -1, -1)] = 5.0  # background values change
+        b = model(changed)
+    assert a.shape == (2, 1, 40, 48) and (a[~mask[:, None]] == 0).all()
+    if config.get("arch") == "pixel_mlp":  # context-free: background never reaches a proposal
+        assert torch.equal(a[mask[:, None]], b[mask[:, None]])
+    assert build_model(model.config()).config() == model.config()
