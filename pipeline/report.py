@@ -80,16 +80,13 @@ def summarise(manifest_path: Path) -> dict | None:
     camera = config.get("camera", {})
     model = config.get("model") or {}
     blank_depth = bool(model.get("blank_depth", False))
-    if blank_depth:
-        variant = "blind"
-    elif model.get("arch") == "pixel_mlp":
-        variant = "context_free"
-    else:
-        variant = "fcn_pixel" if model.get("pixel_path") else "fcn"
+    network = ("context_free" if model.get("arch") == "pixel_mlp"
+               else "fcn_pixel" if model.get("pixel_path") else "fcn")  # the architecture, blanked or not
+    variant = "blind" if blank_depth else network
     experiment = manifest.get("name") or config.get("name")
     corpus = config.get("corpus") or {}
     return {
-        "variant": variant, "base": experiment.removesuffix("_blind") if blank_depth else experiment,
+        "variant": variant, "network": network, "base": experiment.removesuffix("_blind") if blank_depth else experiment,
         "corpus": corpus.get("name"), "real_meshes": bool(corpus.get("root")),
         "manifest": str(manifest_path), "run_dir": str(manifest_path.parent),
         "experiment": experiment,
@@ -171,11 +168,21 @@ def _verdict(row: dict, rows: list[dict] | None = None) -> str:
     return f"{text} ({'; '.join(parts)})"
 
 
+def _model_name(row: dict) -> str:
+    variant = row.get("variant", "fcn")
+    if variant == "blind":
+        return f"{VARIANT_NAMES.get(row.get('network', 'fcn'), row.get('network'))}, depth blanked"
+    return VARIANT_NAMES.get(variant, variant)
+
+
 def find_variant(rows: list[dict], row: dict, variant: str) -> dict | None:
-    """The run of `row`'s experiment, noise and scene counts with another model variant."""
+    """The run of `row`'s experiment, noise and scene counts with another model variant (the blanked
+    baseline of the same network as `row`'s)."""
     return next((r for r in rows if r.get("base", r["experiment"]) == row.get("base", row["experiment"])
                  and r["noise"] == row["noise"] and r.get("variant") == variant
-                 and r.get("scenes") == row.get("scenes")), None)
+                 and r.get("scenes") == row.get("scenes")
+                 and (variant != "blind" or r.get("network", "fcn") == row.get("network", row.get("variant")))),
+                None)
 
 
 def _seed_train_count(text: str) -> int:
@@ -338,7 +345,7 @@ def main_table(rows: list[dict]) -> list[str]:
         seed = SEED.get(r.get("base", r["experiment"]), {}).get(r["noise"])
         seed_txt = "n/a" if seed is None else f"{seed[0]:.1f} / {'n/a' if seed[1] is None else f'{seed[1]:.1f}'}"
         lines.append(
-            f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+            f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
             f"{r['planner']} | {_scene_counts(r)} | {r['image']}, {r['width']}, {r['epochs']} | {m['n_proposals']} | "
             f"{_pct(m['accuracy'])} | {_pct(m['safety'])} | {seed_txt} | {_verdict(r, rows)} | {_pct(m.get('recall'))} | "
             f"{_pct(m.get('auroc'))} | {_pct(m.get('average_precision'))} | "
@@ -367,7 +374,7 @@ def image_table(rows: list[dict]) -> list[str]:
         image_all = _gain(m["accuracy"], blind["metrics"]["accuracy"] if blind else None)
         image_dep = _gain(dep.get("accuracy"), _dependent(blind).get("accuracy") if _dependent(blind) else None)
         lines.append(
-            f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+            f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
             f"{r['scenes']['train']} | {dep['n_proposals']} ({_pct(dep.get('share'))}%) | {_pct(m['accuracy'])} / "
             f"{_pct(dep.get('accuracy'))} / {_pct(rest.get('accuracy'))} | {cf_txt} | {blind_txt} | {context_gain} | "
             f"{image_all} / {image_dep} | {_pct((m.get('oracle') or {}).get('accuracy'))} | "
@@ -383,7 +390,7 @@ def reason_table(rows: list[dict]) -> list[str]:
         if not by:
             continue
         cells = [f"{_pct(by[k]['accuracy'])} (n {by[k]['n']})" for k in ("reachable", "no_ik", "gripper", "path")]
-        lines.append(f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+        lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
                      f"{r['scenes']['train']} | " + " | ".join(cells) + " |")
     return lines
 
@@ -397,7 +404,7 @@ def calibration_table(rows: list[dict]) -> list[str]:
             continue
         rule = f"min {cal.get('min_predicted', 1)} predicted, Wilson z {cal.get('confidence_z', 0.0)}"
         threshold = "none reaches it" if cal.get("threshold") is None else f"p >= {cal['threshold']:.3f}"
-        lines.append(f"| {r['experiment']} | {VARIANT_NAMES.get(r.get('variant'), r.get('variant'))} | {r['noise']} | "
+        lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
                      f"{r['scenes']['train']} | {_pct(cal.get('target_safety'))} | {threshold} ({rule}) | "
                      f"{_pct(cal.get('validation_safety'))} | {_pct(cal.get('test_safety'))} | "
                      f"{_pct(cal.get('test_recall'))} |")
@@ -405,10 +412,11 @@ def calibration_table(rows: list[dict]) -> list[str]:
 
 
 def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:
-    """(base, noise, variant) -> rows over >= 2 training-set sizes, by size."""
+    """(base, noise, variant, network) -> rows over >= 2 training-set sizes, by size."""
     curves: dict[tuple, dict[int, dict]] = {}
     for r in rows:
-        curves.setdefault((r.get("base", r["experiment"]), r["noise"], r.get("variant")), {})[r["scenes"]["train"]] = r
+        curves.setdefault((r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network")),
+                          {})[r["scenes"]["train"]] = r
     return {k: [v[n] for n in sorted(v)] for k, v in curves.items() if len(v) >= 2}
 
 
@@ -420,12 +428,12 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
     lines = ["## Learning curve (test accuracy %, overall / scene-dependent, by training scenes)", "",
              "| experiment | noise | model | " + " | ".join(str(n) for n in sizes) + " |",
              "|---|---|---|" + "---:|" * len(sizes)]
-    for (base, noise, variant), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
-                                                                                   VARIANTS.index(kv[0][2]))):
+    for (base, noise, variant, _), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
+                                                                                      VARIANTS.index(kv[0][2]))):
         by_size = {r["scenes"]["train"]: r for r in curve}
         cells = [("" if n not in by_size else f"{_pct(by_size[n]['metrics']['accuracy'])} / {_dep_txt(by_size[n])}")
                  for n in sizes]
-        lines.append(f"| {base} | {noise} | {VARIANT_NAMES.get(variant, variant)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {base} | {noise} | {_model_name(curve[0])} | " + " | ".join(cells) + " |")
     try:
         from components.evaluate.figures import _pyplot
 
@@ -433,12 +441,12 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
         bases = sorted({k[0] for k in curves})
         fig, axes = plt.subplots(1, len(bases), figsize=(5.5 * len(bases), 3.8), dpi=100, squeeze=False)
         for ax, base in zip(axes[0], bases):
-            for (b, noise, variant), curve in curves.items():
+            for (b, noise, variant, _), curve in curves.items():
                 if b != base:
                     continue
                 n = [r["scenes"]["train"] for r in curve]
                 ax.plot(n, [100 * r["metrics"]["accuracy"] for r in curve], "o-",
-                        label=f"{VARIANT_NAMES.get(variant, variant)}, {noise}")
+                        label=f"{_model_name(curve[0])}, {noise}")
                 dep = [(_dependent(r) or {}).get("accuracy") for r in curve]
                 if all(d is not None for d in dep):
                     ax.plot(n, [100 * d for d in dep], "s--", label=f"... scene-dependent")
@@ -528,7 +536,7 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
             label = FIGURES.get(r["experiment"], "")
             rel = path.relative_to(out.parent) if path.is_relative_to(out.parent) else path
             suffix = f" (the seed's {label})" if label else ""
-            figure_lines += [f"### {r['experiment']}, {VARIANT_NAMES.get(r.get('variant'))}, noise={r['noise']}, "
+            figure_lines += [f"### {r['experiment']}, {_model_name(r)}, noise={r['noise']}, "
                              f"{r['scenes']['train']} training scenes{suffix}",
                              "", f"![prediction beside ground truth]({rel})", ""]
     if figure_lines:

@@ -84,7 +84,7 @@ def test_every_planner_labels_the_smoke_dag(runs):
                 assert "prune" in attrs["inputs"] and "render" not in attrs["inputs"]
         computed = {t["stage"] for t in manifest["tasks"] if t["status"] == "computed"}
         if planner != "snap":  # upstream artifacts are shared: only the labels and what follows recompute
-            assert computed <= {"plan_check", "encode", "train", "evaluate"}
+            assert computed <= {"plan_check", "reference", "encode", "train", "evaluate"}
     for (planner, where), reason in labels.items():
         snap = labels[("snap", where)]
         assert ((reason == 1) <= (snap == 1)).all()  # more IK candidates: never fewer solutions

@@ -37,7 +37,7 @@ def test_notes_explain_rows_below_the_seed_and_compare_baselines():
 
 def _variant_row(variant, accuracy, dependent, majority=0.6, experiment="tabletop_mugs"):
     row = _row(experiment, accuracy=accuracy, safety=0.95, blank_depth=variant == "blind")
-    row.update(variant=variant, base="tabletop_mugs")
+    row.update(variant=variant, base="tabletop_mugs", network="fcn_pixel" if variant == "blind" else variant)
     row["metrics"].update(scene_dependent={"accuracy": dependent, "n_proposals": 150, "share": 0.04},
                           majority={"accuracy": majority})
     return row
