@@ -354,7 +354,8 @@ def _stack(inputs: dict, prefix: str):
             np.stack([v["mask"] for v in views]))
 
 
-MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidden", "proposal_pixels")
+MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidden", "proposal_pixels",
+                           "point_features")
 
 
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):

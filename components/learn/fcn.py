@@ -33,6 +33,12 @@ Over whole images ~99% of the pixels are background, whose sentinel values (thet
 swamp the statistics and crush the proposals' own spread (sigma varies by millimetres beside a -1 step):
 a whole-image 1x1 MLP trained like the FCN reached 70.9% on tabletop_mugs, the same MLP on the proposal
 pixels 89.8%. Pixels off-proposal get logit 0; the loss and every metric read proposal pixels only.
+
+point_features (both): two channels appended to the input, (u' - 1/2) d and (v' - 1/2) d from the depth d
+(channel 0) and the pixel channels u', v' (1, 2: (u + 0.5) / W, (v + 0.5) / H). With the principal point
+at the image centre, a pixel's camera-frame point is linear in (those two, d), so the first layer can
+form robot-frame coordinates (the height of the table beside an object, say) as a linear map, a
+product a ReLU network could only approximate.
 """
 from __future__ import annotations
 
@@ -63,7 +69,8 @@ class VGG16FCN(nn.Module):
     """Fully convolutional reachability net: x [B, in_channels, H, W] (raw units) -> logits [B, 1, H, W]."""
 
     def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
-                 pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3):
+                 pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3,
+                 point_features: bool = False):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
@@ -80,6 +87,8 @@ class VGG16FCN(nn.Module):
         self.pixel_hidden = int(pixel_hidden)
         self.proposal_pixels = bool(proposal_pixels)
         self.proposal_channel = int(proposal_channel)
+        self.point_features = bool(point_features)
+        features = self.in_channels + (2 if self.point_features else 0)
         if self.proposal_pixels and not self.pixel_path:
             raise ValueError("proposal_pixels needs pixel_path=True")
         if not 0 <= self.proposal_channel < self.in_channels:
@@ -87,10 +96,10 @@ class VGG16FCN(nn.Module):
         k = self.context_channels
         # Raw metres / radians / sentinel values go in; a BatchNorm learns per-channel centring and scale
         # from the data, so no hand-tuned constants are needed (and it stays right if channel ranges change).
-        self.input_norm = nn.BatchNorm2d(self.in_channels)
+        self.input_norm = nn.BatchNorm2d(features)
 
         blocks = []
-        c_in = self.in_channels
+        c_in = features
         for n_convs, channels in VGG16_BLOCKS:
             c_out = scaled_channels(channels, self.width)
             layers: list[nn.Module] = []
@@ -111,11 +120,11 @@ class VGG16FCN(nn.Module):
                              persistent=False)  # [K, 1, 16, 16]
         if self.pixel_path and self.proposal_pixels:
             h = self.pixel_hidden
-            self.pixel = proposal_mlp(self.in_channels, h, 2)
+            self.pixel = proposal_mlp(features, h, 2)
             self.head = nn.Sequential(nn.Linear(h + k, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h), nn.Linear(h, 1))
         elif self.pixel_path:
             h = self.pixel_hidden
-            self.pixel = nn.Sequential(nn.Conv2d(self.in_channels, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
+            self.pixel = nn.Sequential(nn.Conv2d(features, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
                                        nn.Conv2d(h, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h))
             self.head = nn.Sequential(nn.Conv2d(h + k, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
                                       nn.Conv2d(h, 1, 1))
@@ -142,12 +151,16 @@ class VGG16FCN(nn.Module):
             config.update(context_channels=self.context_channels, pixel_path=True, pixel_hidden=self.pixel_hidden)
         if self.proposal_pixels:
             config.update(proposal_pixels=True, proposal_channel=self.proposal_channel)
+        if self.point_features:
+            config["point_features"] = True
         return config
 
     def forward(self, x: Tensor) -> Tensor:
         if x.ndim != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
         h, w = x.shape[-2:]
+        if self.point_features:
+            x = with_point_features(x)  # [B, C + 2, H, W]
         raw = x
         x = self.input_norm(x)  # [B, C, H, W]
         pixel = self.pixel(x) if self.pixel_path and not self.proposal_pixels else None  # [B, hidden, H, W]
@@ -183,21 +196,23 @@ class PixelMLP(nn.Module):
     conv -> ReLU -> BatchNorm pattern."""
 
     def __init__(self, in_channels: int = 8, hidden: int = 128, layers: int = 3, proposal_pixels: bool = False,
-                 proposal_channel: int = 3):
+                 proposal_channel: int = 3, point_features: bool = False):
         super().__init__()
         if in_channels < 1 or hidden < 1 or layers < 1:
             raise ValueError(f"in_channels, hidden and layers must be >= 1, got {in_channels}, {hidden}, {layers}")
         self.in_channels, self.hidden, self.layers = int(in_channels), int(hidden), int(layers)
         self.proposal_pixels, self.proposal_channel = bool(proposal_pixels), int(proposal_channel)
+        self.point_features = bool(point_features)
+        features = self.in_channels + (2 if self.point_features else 0)
         if not 0 <= self.proposal_channel < self.in_channels:
             raise ValueError(f"proposal_channel must index an input channel, got {proposal_channel}")
         if self.proposal_pixels:  # the same MLP as Linear layers over the gathered proposal pixels
-            self.mlp = nn.Sequential(proposal_mlp(self.in_channels, self.hidden, self.layers),
+            self.mlp = nn.Sequential(proposal_mlp(features, self.hidden, self.layers),
                                      nn.Linear(self.hidden, 1))
             return
-        self.input_norm = nn.BatchNorm2d(self.in_channels)
+        self.input_norm = nn.BatchNorm2d(features)
         body: list[nn.Module] = []
-        c_in = self.in_channels
+        c_in = features
         for _ in range(self.layers):
             body += [nn.Conv2d(c_in, self.hidden, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(self.hidden)]
             c_in = self.hidden
@@ -212,16 +227,27 @@ class PixelMLP(nn.Module):
         config = {"arch": "pixel_mlp", "in_channels": self.in_channels, "hidden": self.hidden, "layers": self.layers}
         if self.proposal_pixels:
             config.update(proposal_pixels=True, proposal_channel=self.proposal_channel)
+        if self.point_features:
+            config["point_features"] = True
         return config
 
     def forward(self, x: Tensor) -> Tensor:
         if x.ndim != 4 or x.shape[1] != self.in_channels:
             raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
+        if self.point_features:
+            x = with_point_features(x)  # [B, C + 2, H, W]
         if self.proposal_pixels:
             mask = x[:, self.proposal_channel] >= 0  # [B, H, W]
             rows = _gather(x, mask)  # [P, C]
             return _scatter(lambda: self.mlp(rows), mask, rows, self.training)
         return self.out(self.body(self.input_norm(x)))  # [B, 1, H, W]
+
+
+def with_point_features(x: Tensor) -> Tensor:
+    """x [B, C, H, W] (channel 0 depth, 1 and 2 the pixel's (u + 0.5) / W and (v + 0.5) / H) ->
+    [B, C + 2, H, W] with (u' - 1/2) d and (v' - 1/2) d appended."""
+    depth = x[:, :1]
+    return torch.cat([x, (x[:, 1:2] - 0.5) * depth, (x[:, 2:3] - 0.5) * depth], dim=1)
 
 
 def proposal_mlp(in_channels: int, hidden: int, layers: int) -> nn.Sequential:

@@ -18,6 +18,7 @@ class TrainParams:
     context_channels: int = 1  # vgg16_fcn with pixel_path: channels of the upsampled context
     pixel_hidden: int = 64  # width of the pixel path (vgg16_fcn) or of the MLP (pixel_mlp)
     proposal_pixels: bool = False  # the per-pixel layers over proposal pixels only (their BatchNorms too)
+    point_features: bool = False  # append (u' - 1/2) depth and (v' - 1/2) depth to the inputs
     max_epochs: int = 30
     batch_size: int = 5
     lr: float = 0.01
@@ -71,7 +72,7 @@ _FLOAT_FIELDS = {"width", "lr", "momentum", "weight_decay", "alpha", "gamma"}
 
 def _coerce(key: str, value):
     """Config files give ints where floats are meant (lr: 1) and vice versa; accept only lossless cases."""
-    if key in ("targeted", "pixel_path", "proposal_pixels"):
+    if key in ("targeted", "pixel_path", "proposal_pixels", "point_features"):
         if not isinstance(value, (bool, np.bool_)):
             raise ValueError(f"TrainParams.{key} must be a bool, got {value!r}")
         return bool(value)

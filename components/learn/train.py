@@ -126,12 +126,16 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
         config = {"arch": "pixel_mlp", "in_channels": in_channels, "hidden": params.pixel_hidden}
         if params.proposal_pixels:
             config["proposal_pixels"] = True
+        if params.point_features:
+            config["point_features"] = True
         return config
     config = {"in_channels": in_channels, "width": float(params.width)}
     if params.pixel_path:
         config.update(context_channels=params.context_channels, pixel_path=True, pixel_hidden=params.pixel_hidden)
         if params.proposal_pixels:
             config["proposal_pixels"] = True
+    if params.point_features:
+        config["point_features"] = True
     return config
 
 

@@ -136,3 +136,23 @@ def test_proposal_pixel_layers_read_proposals_only(config):
     if config.get("arch") == "pixel_mlp":  # context-free: background never reaches a proposal
         assert torch.equal(a[mask[:, None]], b[mask[:, None]])
     assert build_model(model.config()).config() == model.config()
+
+
+def test_point_features_are_the_camera_frame_products():
+    from components.learn.fcn import build_model, with_point_features
+
+    x = torch.zeros(1, 8, 2, 2)
+    x[:, 0] = 2.0  # depth
+    x[:, 1] = torch.tensor([[0.25, 0.75], [0.25, 0.75]])
+    x[:, 2] = torch.tensor([[0.25, 0.25], [0.75, 0.75]])
+    out = with_point_features(x)
+    assert out.shape == (1, 10, 2, 2)
+    assert torch.equal(out[0, 8], torch.tensor([[-0.5, 0.5], [-0.5, 0.5]]))
+    assert torch.equal(out[0, 9], torch.tensor([[-0.5, -0.5], [0.5, 0.5]]))
+    for config in ({"arch": "pixel_mlp", "in_channels": 8, "hidden": 8, "proposal_pixels": True, "point_features": True},
+                   {"in_channels": 8, "width": 0.125, "pixel_path": True, "context_channels": 2, "pixel_hidden": 8,
+                    "proposal_pixels": True, "point_features": True}):
+        model = build_model(config)
+        x = torch.randn(2, 8, 32, 32)
+        x[:, 3] = torch.where(torch.rand(2, 32, 32) < 0.1, 1.0, -1.0)
+        assert model(x).shape == (2, 1, 32, 32) and build_model(model.config()).config() == model.config()
