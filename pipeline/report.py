@@ -27,9 +27,13 @@ SEED = {
 ORDER = ["tabletop_mugs", "tabletop_mugs_blind", "tabletop_mugs_untargeted", "box_mugs", "mixed_mugs",
          "tabletop_bottles", "tabletop_bottles_anyfree", "tabletop_3dnet", "varied_tabletop", "varied_box"]
 # Model variants of a row: the full models and the two baselines they must beat.
-VARIANTS = ("fcn", "fcn_pixel", "context_free", "blind")
+VARIANTS = ("fcn", "fcn_pixel", "fcn_pixel_points", "context_free", "context_free_points", "blind")
 BASELINES = ("context_free", "blind")
+# A full network's context-free baseline reads the same inputs (point features or not).
+CONTEXT_FREE_OF = {"fcn_pixel_points": "context_free_points"}
 VARIANT_NAMES = {"fcn": "VGG16-FCN (the seed's)", "fcn_pixel": "VGG16-FCN + pixel path",
+                 "fcn_pixel_points": "VGG16-FCN + pixel path + point features",
+                 "context_free_points": "context-free (1x1 convs) + point features",
                  "context_free": "context-free (1x1 convs)", "blind": "depth blanked"}
 # A verdict needs the full model this far (accuracy points) above always predicting the majority class.
 MAJORITY_MARGIN = 5.0
@@ -82,6 +86,8 @@ def summarise(manifest_path: Path) -> dict | None:
     blank_depth = bool(model.get("blank_depth", False))
     network = ("context_free" if model.get("arch") == "pixel_mlp"
                else "fcn_pixel" if model.get("pixel_path") else "fcn")  # the architecture, blanked or not
+    if model.get("point_features"):
+        network += "_points"
     variant = "blind" if blank_depth else network
     experiment = manifest.get("name") or config.get("name")
     corpus = config.get("corpus") or {}
@@ -128,7 +134,7 @@ def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]
     checks = []
     mine = _dependent(row)
     for variant in BASELINES:
-        other = find_variant(rows, row, variant)
+        other = find_variant(rows, row, _baseline_variant(row, variant))
         theirs = _dependent(other)
         what = f"beats the {VARIANT_NAMES[variant]} baseline on scene-dependent proposals"
         if mine is None or theirs is None or mine.get("accuracy") is None or theirs.get("accuracy") is None:
@@ -149,7 +155,7 @@ def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]
 def _verdict(row: dict, rows: list[dict] | None = None) -> str:
     """The seed comparison, and, for a full model, whether its baselines let the claim stand."""
     text, beats = _seed_verdict(row)
-    if row.get("variant") in BASELINES:
+    if _is_baseline(row):
         return "baseline"
     if rows is None:
         return text
@@ -205,11 +211,19 @@ def protocol_differences(row: dict) -> list[str]:
 
 def _find(rows: list[dict], experiment: str, noise: str, blank_depth: bool = False) -> dict | None:
     return next((r for r in rows if r["experiment"] == experiment and r["noise"] == noise
-                 and r["blank_depth"] == blank_depth and r.get("variant") != "context_free"), None)
+                 and r["blank_depth"] == blank_depth and not str(r.get("variant", "")).startswith("context_free")),
+                None)
 
 
 def _is_baseline(row: dict) -> bool:
-    return row["blank_depth"] or row.get("variant") in BASELINES
+    return row["blank_depth"] or str(row.get("variant", "")).startswith("context_free")
+
+
+def _baseline_variant(row: dict, baseline: str) -> str:
+    """The variant name of `row`'s baseline: its context-free twin reads the same inputs."""
+    if baseline == "context_free":
+        return CONTEXT_FREE_OF.get(row.get("network", row.get("variant")), "context_free")
+    return baseline
 
 
 def notes(rows: list[dict]) -> list[str]:
@@ -366,7 +380,7 @@ def image_table(rows: list[dict]) -> list[str]:
         dep = _dependent(r)
         if dep is None:
             continue
-        cf, blind = find_variant(rows, r, "context_free"), find_variant(rows, r, "blind")
+        cf, blind = find_variant(rows, r, _baseline_variant(r, "context_free")), find_variant(rows, r, "blind")
         rest = m.get("scene_independent") or {}
         cf_txt = "no run" if cf is None else f"{_pct(cf['metrics']['accuracy'])} / {_dep_txt(cf)}"
         blind_txt = "no run" if blind is None else f"{_pct(blind['metrics']['accuracy'])} / {_dep_txt(blind)}"
