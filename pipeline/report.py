@@ -186,7 +186,7 @@ def find_variant(rows: list[dict], row: dict, variant: str) -> dict | None:
     baseline of the same network as `row`'s)."""
     return next((r for r in rows if r.get("base", r["experiment"]) == row.get("base", row["experiment"])
                  and r["noise"] == row["noise"] and r.get("variant") == variant
-                 and r.get("scenes") == row.get("scenes")
+                 and r.get("scenes") == row.get("scenes") and r.get("epochs") == row.get("epochs")
                  and (variant != "blind" or r.get("network", "fcn") == row.get("network", row.get("variant")))),
                 None)
 
@@ -426,11 +426,11 @@ def calibration_table(rows: list[dict]) -> list[str]:
 
 
 def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:
-    """(base, noise, variant, network) -> rows over >= 2 training-set sizes, by size."""
+    """(base, noise, variant, network, epochs) -> rows over >= 2 training-set sizes, by size."""
     curves: dict[tuple, dict[int, dict]] = {}
     for r in rows:
-        curves.setdefault((r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network")),
-                          {})[r["scenes"]["train"]] = r
+        curves.setdefault((r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network"),
+                           r.get("epochs")), {})[r["scenes"]["train"]] = r
     return {k: [v[n] for n in sorted(v)] for k, v in curves.items() if len(v) >= 2}
 
 
@@ -442,7 +442,7 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
     lines = ["## Learning curve (test accuracy %, overall / scene-dependent, by training scenes)", "",
              "| experiment | noise | model | " + " | ".join(str(n) for n in sizes) + " |",
              "|---|---|---|" + "---:|" * len(sizes)]
-    for (base, noise, variant, _), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
+    for (base, noise, variant, _, _), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
                                                                                       VARIANTS.index(kv[0][2]))):
         by_size = {r["scenes"]["train"]: r for r in curve}
         cells = [("" if n not in by_size else f"{_pct(by_size[n]['metrics']['accuracy'])} / {_dep_txt(by_size[n])}")
@@ -455,7 +455,7 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
         bases = sorted({k[0] for k in curves})
         fig, axes = plt.subplots(1, len(bases), figsize=(5.5 * len(bases), 3.8), dpi=100, squeeze=False)
         for ax, base in zip(axes[0], bases):
-            for (b, noise, variant, _), curve in curves.items():
+            for (b, noise, variant, _, _), curve in curves.items():
                 if b != base:
                     continue
                 n = [r["scenes"]["train"] for r in curve]
