@@ -369,7 +369,7 @@ def main_table(rows: list[dict]) -> list[str]:
 
 def image_table(rows: list[dict]) -> list[str]:
     """Per full model: the scene-dependent subset, its baselines on it and overall, and the gains."""
-    lines = ["| experiment | model | noise | train scenes | scene-dependent test proposals | accuracy: all / scene-dep. / rest | "
+    lines = ["| experiment | model | noise | train scenes, epochs | scene-dependent test proposals | accuracy: all / scene-dep. / rest | "
              "context-free: all / scene-dep. | blanked: all / scene-dep. | context gain (scene-dep.) | "
              "image gain: all / scene-dep. | scene-blind oracle acc | majority acc |",
              "|---|---|---|---:|---:|---|---|---|---:|---|---:|---:|"]
@@ -389,7 +389,7 @@ def image_table(rows: list[dict]) -> list[str]:
         image_dep = _gain(dep.get("accuracy"), _dependent(blind).get("accuracy") if _dependent(blind) else None)
         lines.append(
             f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
-            f"{r['scenes']['train']} | {dep['n_proposals']} ({_pct(dep.get('share'))}%) | {_pct(m['accuracy'])} / "
+            f"{r['scenes']['train']}, {r['epochs']} | {dep['n_proposals']} ({_pct(dep.get('share'))}%) | {_pct(m['accuracy'])} / "
             f"{_pct(dep.get('accuracy'))} / {_pct(rest.get('accuracy'))} | {cf_txt} | {blind_txt} | {context_gain} | "
             f"{image_all} / {image_dep} | {_pct((m.get('oracle') or {}).get('accuracy'))} | "
             f"{_pct((m.get('majority') or {}).get('accuracy'))} |")
@@ -397,7 +397,8 @@ def image_table(rows: list[dict]) -> list[str]:
 
 
 def reason_table(rows: list[dict]) -> list[str]:
-    lines = ["| experiment | model | noise | train scenes | reachable | no IK | gripper in collision | path in collision |",
+    lines = ["| experiment | model | noise | train scenes, epochs | reachable | no IK | gripper in collision | "
+             "path in collision |",
              "|---|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         by = r["metrics"].get("by_reason")
@@ -405,12 +406,12 @@ def reason_table(rows: list[dict]) -> list[str]:
             continue
         cells = [f"{_pct(by[k]['accuracy'])} (n {by[k]['n']})" for k in ("reachable", "no_ik", "gripper", "path")]
         lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
-                     f"{r['scenes']['train']} | " + " | ".join(cells) + " |")
+                     f"{r['scenes']['train']}, {r['epochs']} | " + " | ".join(cells) + " |")
     return lines
 
 
 def calibration_table(rows: list[dict]) -> list[str]:
-    lines = ["| experiment | model | noise | train scenes | target safety | threshold (rule) | validation safety | "
+    lines = ["| experiment | model | noise | train scenes, epochs | target safety | threshold (rule) | validation safety | "
              "test safety | test recall |", "|---|---|---|---:|---:|---|---:|---:|---:|"]
     for r in rows:
         cal = r["metrics"].get("calibrated")
@@ -419,7 +420,7 @@ def calibration_table(rows: list[dict]) -> list[str]:
         rule = f"min {cal.get('min_predicted', 1)} predicted, Wilson z {cal.get('confidence_z', 0.0)}"
         threshold = "none reaches it" if cal.get("threshold") is None else f"p >= {cal['threshold']:.3f}"
         lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
-                     f"{r['scenes']['train']} | {_pct(cal.get('target_safety'))} | {threshold} ({rule}) | "
+                     f"{r['scenes']['train']}, {r['epochs']} | {_pct(cal.get('target_safety'))} | {threshold} ({rule}) | "
                      f"{_pct(cal.get('validation_safety'))} | {_pct(cal.get('test_safety'))} | "
                      f"{_pct(cal.get('test_recall'))} |")
     return lines

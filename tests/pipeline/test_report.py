@@ -4,7 +4,7 @@ from pipeline.report import notes, protocol_differences
 
 def _row(experiment, noise="none", accuracy=0.9, safety=0.9, blank_depth=False, train=300, label_noise=0.05):
     return {"experiment": experiment, "noise": noise, "blank_depth": blank_depth, "image": "160x120", "width": 0.25,
-            "scenes": {"train": train, "val": 20, "test": 20}, "label_noise": label_noise,
+            "epochs": 20, "scenes": {"train": train, "val": 20, "test": 20}, "label_noise": label_noise,
             "metrics": {"accuracy": accuracy, "safety": safety, "recall": 0.7, "auroc": 0.9,
                         "majority": {"accuracy": 0.6}}}
 
