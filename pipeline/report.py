@@ -460,12 +460,14 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
                 if b != base:
                     continue
                 n = [r["scenes"]["train"] for r in curve]
-                ax.plot(n, [100 * r["metrics"]["accuracy"] for r in curve], "o-",
-                        label=f"{_model_name(curve[0])}, {noise}")
+                (line,) = ax.plot(n, [100 * r["metrics"]["accuracy"] for r in curve], "o-",
+                                  label=f"{_model_name(curve[0])}, {noise}: all")
                 dep = [(_dependent(r) or {}).get("accuracy") for r in curve]
                 if all(d is not None for d in dep):
-                    ax.plot(n, [100 * d for d in dep], "s--", label=f"... scene-dependent")
+                    ax.plot(n, [100 * d for d in dep], "s--", color=line.get_color(), label="... scene-dependent")
             ax.set_xscale("log")
+            ax.set_xticks(sizes, [str(size) for size in sizes])
+            ax.minorticks_off()
             ax.set_xlabel("training scenes")
             ax.set_ylabel("test accuracy %")
             ax.set_title(base)
