@@ -149,18 +149,11 @@ class VGG16FCN(nn.Module):
         config = {"in_channels": self.in_channels, "width": self.width}
         if self.pixel_path:  # the seed's layout keeps its two-key config
             config.update(context_channels=self.context_channels, pixel_path=True, pixel_hidden=self.pixel_hidden)
-        if self.proposal_pixels:
-            config.update(proposal_pixels=True, proposal_channel=self.proposal_channel)
-        if self.point_features:
-            config["point_features"] = True
-        return config
+        return {**config, **input_options_config(self)}
 
     def forward(self, x: Tensor) -> Tensor:
-        if x.ndim != 4 or x.shape[1] != self.in_channels:
-            raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
         h, w = x.shape[-2:]
-        if self.point_features:
-            x = with_point_features(x)  # [B, C + 2, H, W]
+        x = prepared_input(self, x)  # [B, C (+ 2), H, W]
         raw = x
         x = self.input_norm(x)  # [B, C, H, W]
         pixel = self.pixel(x) if self.pixel_path and not self.proposal_pixels else None  # [B, hidden, H, W]
@@ -225,22 +218,32 @@ class PixelMLP(nn.Module):
 
     def config(self) -> dict:
         config = {"arch": "pixel_mlp", "in_channels": self.in_channels, "hidden": self.hidden, "layers": self.layers}
-        if self.proposal_pixels:
-            config.update(proposal_pixels=True, proposal_channel=self.proposal_channel)
-        if self.point_features:
-            config["point_features"] = True
-        return config
+        return {**config, **input_options_config(self)}
 
     def forward(self, x: Tensor) -> Tensor:
-        if x.ndim != 4 or x.shape[1] != self.in_channels:
-            raise ValueError(f"expected input [B, {self.in_channels}, H, W], got {tuple(x.shape)}")
-        if self.point_features:
-            x = with_point_features(x)  # [B, C + 2, H, W]
+        x = prepared_input(self, x)  # [B, C (+ 2), H, W]
         if self.proposal_pixels:
             mask = x[:, self.proposal_channel] >= 0  # [B, H, W]
             rows = _gather(x, mask)  # [P, C]
             return _scatter(lambda: self.mlp(rows), mask, rows, self.training)
         return self.out(self.body(self.input_norm(x)))  # [B, 1, H, W]
+
+
+def input_options_config(model) -> dict:
+    """The config keys of the input options both networks share (absent when off: older configs hold)."""
+    config = {}
+    if model.proposal_pixels:
+        config.update(proposal_pixels=True, proposal_channel=model.proposal_channel)
+    if model.point_features:
+        config["point_features"] = True
+    return config
+
+
+def prepared_input(model, x: Tensor) -> Tensor:
+    """x [B, C, H, W] checked against the model's in_channels, with the point features where it asks."""
+    if x.ndim != 4 or x.shape[1] != model.in_channels:
+        raise ValueError(f"expected input [B, {model.in_channels}, H, W], got {tuple(x.shape)}")
+    return with_point_features(x) if model.point_features else x
 
 
 def with_point_features(x: Tensor) -> Tensor:
