@@ -10,7 +10,7 @@ defaults:
   - noise: none
   - planner: snap
   - collision: fast
-  - model: vgg16_fcn
+  - model: fcn_pixel  # the FCN with a per-pixel path (docs/experiments.md); model=vgg16_fcn is the seed's
   - baseline: none  # none | blind (depth zeroed) | context_free (1x1 convolutions only)
   - scale: cpu
   - executor: threads

@@ -177,7 +177,8 @@ class VGG16FCN(nn.Module):
             mask = raw[:, self.proposal_channel] >= 0  # [B, H, W]
             rows = _gather(raw, mask)  # [P, C]
             context = _gather(score, mask)  # [P, K]
-            return _scatter(lambda: self.head(torch.cat([self.pixel(rows), context], dim=1)), mask, rows, self.training)
+            return _scatter(lambda: self.head(torch.cat([self.pixel(rows), context], dim=1)), mask, rows, self.training,
+                            anchor=score)
         if pixel is None:
             return score  # [B, 1, H, W]
         return self.head(torch.cat([pixel, score], dim=1))  # [B, 1, H, W]
@@ -225,7 +226,7 @@ class PixelMLP(nn.Module):
         if self.proposal_pixels:
             mask = x[:, self.proposal_channel] >= 0  # [B, H, W]
             rows = _gather(x, mask)  # [P, C]
-            return _scatter(lambda: self.mlp(rows), mask, rows, self.training)
+            return _scatter(lambda: self.mlp(rows), mask, rows, self.training, anchor=self.mlp[-1].bias)
         return self.out(self.body(self.input_norm(x)))  # [B, 1, H, W]
 
 
@@ -269,10 +270,11 @@ def _gather(x: Tensor, mask: Tensor) -> Tensor:
     return x.permute(0, 2, 3, 1)[mask]
 
 
-def _scatter(values_fn, mask: Tensor, rows: Tensor, training: bool) -> Tensor:
+def _scatter(values_fn, mask: Tensor, rows: Tensor, training: bool, anchor: Tensor) -> Tensor:
     """Logits [B, 1, H, W]: values_fn() [P, 1] at the masked pixels, 0 elsewhere. A BatchNorm in training
-    needs two proposals at least: a batch with fewer gets 0 everywhere (no gradient from it)."""
-    out = rows.new_zeros(mask.shape)  # [B, H, W]
+    needs two proposals at least: a batch with fewer gets 0 everywhere (a zero gradient from it; `anchor`,
+    a tensor of the graph, keeps the output attached to it so that backward still runs)."""
+    out = rows.new_zeros(mask.shape) + 0.0 * anchor.sum()  # [B, H, W]
     if rows.shape[0] >= 2 or (rows.shape[0] == 1 and not training):
         out = out.masked_scatter(mask, values_fn()[:, 0])
     return out[:, None]

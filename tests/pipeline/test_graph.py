@@ -61,7 +61,7 @@ def test_collision_checker_choice_spares_reference_labels(base):
 def test_baselines_touch_train_and_evaluate_only(base):
     assert _changed(base, _keys(["baseline=context_free"])) == ["evaluate", "train"]
     assert _changed(base, _keys(["baseline=blind"])) == ["evaluate", "train"]
-    assert _changed(base, _keys(["model=fcn_pixel"])) == ["evaluate", "train"]
+    assert _changed(base, _keys(["model=vgg16_fcn"])) == ["evaluate", "train"]
 
 
 def test_render_backend_touches_render_and_after(base):
