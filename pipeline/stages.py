@@ -200,7 +200,7 @@ def _check_planner(planner: dict) -> tuple[str, dict]:
     return name, planner
 
 
-def _multi_candidates(model, params: dict, ik, grasps, ctx: RunContext):
+def _multi_candidates(model, params: dict, ik, grasps):
     """ik's solution plus K more per grasp, for the multi-solution planners (seeded by the grasps' key, so
     plan_check and reference see the same candidates)."""
     from components.planning import candidate_solutions
@@ -256,7 +256,7 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
         attrs["collision"] = params["collision"]["name"]
         candidates = None
         if name != "snap":
-            q_cands, ok_cands, k, multi_seconds = _multi_candidates(checker.model, params, ik, inputs["grasps"], ctx)
+            q_cands, ok_cands, k, multi_seconds = _multi_candidates(checker.model, params, ik, inputs["grasps"])
             candidates = (q_cands, ok_cands)
             attrs.update(k=k, n_candidates=int(ok_cands.sum()), ik_multi_seconds=multi_seconds)
         result, planner_attrs = _checker_labels(name, planner, checker, q_start, ik["q"], ik["ok"], pruned, candidates)
@@ -297,7 +297,7 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     owner = np.asarray(grasps["object_index"], dtype=np.int64)
     q, ok = np.asarray(ik["q"], dtype=np.float32), np.asarray(ik["ok"], dtype=bool)
     m = len(owner)
-    candidates = _multi_candidates(model, params, ik, grasps, ctx) if name != "snap" else None
+    candidates = _multi_candidates(model, params, ik, grasps) if name != "snap" else None
     reachable = np.zeros(m, dtype=bool)
     reason = np.zeros(m, dtype=np.uint8)
     started = time.perf_counter()
@@ -458,14 +458,11 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         arrays["proposals/reference"] = vectors["reference"]
     if any(name.startswith("encode@val/") for name in inputs):
         p_val, y_val, mask_val = predict("encode@val/")
-        calibration = calibrate_threshold(p_val, y_val, mask_val, target_safety=cfg["target_safety"],
-                                          min_predicted=int(cfg.get("min_predicted", 1)),
-                                          confidence_z=float(cfg.get("confidence_z", 0.0)))
+        rule = {"min_predicted": int(cfg.get("min_predicted", 1)), "confidence_z": float(cfg.get("confidence_z", 0.0))}
+        calibration = calibrate_threshold(p_val, y_val, mask_val, target_safety=cfg["target_safety"], **rule)
         calibrated = {"target_safety": cfg["target_safety"], "threshold": calibration.threshold,
                       "validation_safety": calibration.validation_safety,
-                      "validation_recall": calibration.validation_recall,
-                      "min_predicted": int(cfg.get("min_predicted", 1)),
-                      "confidence_z": float(cfg.get("confidence_z", 0.0))}
+                      "validation_recall": calibration.validation_recall, **rule}
         if calibration.threshold is not None:
             at = binary_metrics(p, y, mask, threshold=calibration.threshold).to_dict()
             calibrated.update(test_safety=at["safety"], test_recall=at["recall"], test_accuracy=at["accuracy"])

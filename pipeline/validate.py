@@ -60,10 +60,8 @@ def _validate_model(config: dict) -> None:
     from pipeline.stages import train_params_from_config
 
     try:
-        params = train_params_from_config({"model": select(config, "model"), "train": select(config, "train"),
-                                           "loss": select(config, "loss")})
-        if params.arch == "vgg16_fcn" and not params.pixel_path and (params.context_channels != 1 or params.proposal_pixels):
-            raise ValueError("model.context_channels > 1 and model.proposal_pixels need model.pixel_path=true")
+        train_params_from_config({"model": select(config, "model"), "train": select(config, "train"),
+                                  "loss": select(config, "loss")})
     except ValueError as err:
         raise ConfigError(f"model / train / loss: {err}") from None
     if not isinstance(select(config, "model").get("blank_depth", False), bool):

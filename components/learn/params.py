@@ -48,6 +48,8 @@ class TrainParams:
             raise ValueError(f"gamma must be >= 0, got {self.gamma}")
         if self.num_threads is not None and self.num_threads < 1:
             raise ValueError(f"num_threads must be >= 1 or None, got {self.num_threads}")
+        if self.arch == "vgg16_fcn" and not self.pixel_path and (self.context_channels != 1 or self.proposal_pixels):
+            raise ValueError("model.context_channels > 1 and model.proposal_pixels need model.pixel_path=true")
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "TrainParams":

@@ -17,7 +17,7 @@ import torch
 from lightning.pytorch.loggers import CSVLogger
 from torch import nn
 
-from components.learn.fcn import VGG16FCN, build_model as _build_model
+from components.learn.fcn import VGG16FCN, build_model  # noqa: F401  (build_model: re-exported for the predictor)
 from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
 from components.learn.params import TrainParams
 
@@ -40,10 +40,6 @@ class TrainResult:
         """The validation metrics per epoch ({epoch, val_loss, val_accuracy, val_safety, ...}); [] without val."""
         return [{k: v for k, v in h.items() if k == "epoch" or k.startswith("val_")} for h in self.history
                 if "val_loss" in h]
-
-
-def build_model(model_config: Mapping) -> nn.Module:
-    return _build_model(model_config)
 
 
 def state_dict_to_bytes(state_dict: Mapping) -> bytes:
