@@ -367,8 +367,12 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
     if unknown:
         raise ValueError(f"model: unknown key(s) {', '.join(map(repr, unknown))}")
     architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
+    train = {k: v for k, v in params["train"].items() if k != "replicate"}
+    replicate = params["train"].get("replicate", 0)
+    if isinstance(replicate, bool) or not isinstance(replicate, int) or replicate < 0:
+        raise ValueError(f"train.replicate must be an integer >= 0, got {replicate!r}")
     return TrainParams.from_dict({
-        **params["train"], "width": model["width"], **architecture,
+        **train, "width": model["width"], **architecture,
         "alpha": params["loss"]["alpha"], "gamma": params["loss"]["gamma"], "targeted": params["loss"]["targeted"],
         "seed": seed, "num_threads": num_threads})
 
@@ -381,10 +385,14 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     blank_depth = bool(params["model"].get("blank_depth", False))
     if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
         x[:, 0] = 0.0
-    # The seed follows the training set's keys and the experiment seed, nothing global.
-    train_params = train_params_from_config(
-        params, seed=derive_seed("train", params["seed"], sorted(v.key for v in inputs.values())) % (2**31),
-        num_threads=ctx.num_threads)
+    # The seed follows the training set's keys and the experiment seed, nothing global. `+train.replicate=N`
+    # (absent from the config, so default keys stay) retrains the same data from another initialisation and
+    # batch order: the run-to-run spread of a row.
+    seed_parts = ["train", params["seed"], sorted(v.key for v in inputs.values())]
+    if params["train"].get("replicate", 0):
+        seed_parts.append(int(params["train"]["replicate"]))
+    train_params = train_params_from_config(params, seed=derive_seed(*seed_parts) % (2**31),
+                                            num_threads=ctx.num_threads)
     result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device)
     blob = np.frombuffer(state_dict_to_bytes(result.state_dict), dtype=np.uint8)
     history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)

@@ -103,3 +103,16 @@ def test_mixed_reuses_single_environment_keys():
     assert len(scenes) == 2 * (3 + 1 + 2)
     assert sorted(t.scene for t in scenes if t.split == "train") == list(range(8))  # positions unique per split (train, then val)
     assert {t.environment for t in scenes} == {"tabletop", "box"}
+
+
+def test_train_replicate_retrains_only(base):
+    # +train.replicate=N is absent from the default config: default keys stay, a replicate gets its own
+    assert _changed(base, _keys(["+train.replicate=1"])) == ["evaluate", "train"]
+    assert _keys(["+train.replicate=1"]) != _keys(["+train.replicate=2"])
+
+
+def test_bad_train_replicate_is_refused_naming_the_key():
+    from pipeline.validate import validate_config
+
+    with pytest.raises(Exception, match="train.replicate"):
+        validate_config(compose_config(["+experiment=smoke", "+train.replicate=-1"]))
