@@ -67,3 +67,6 @@ progress: true
 hydra:
   job:
     chdir: false
+  callbacks:
+    sweep_summary:  # a failing sweep row is recorded and the others still run; the end exits non-zero
+      _target_: pipeline.sweep.SweepSummary

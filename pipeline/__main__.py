@@ -5,6 +5,7 @@ import json
 import os
 import sys
 import time
+import traceback
 from pathlib import Path
 
 import hydra
@@ -13,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from pipeline.execute import ExecutorError, Runtime, TaskFailed, run_tasks, stage_summary, thread_counts
 from pipeline.graph import build_tasks
 from pipeline.store import Store, StoreError
+from pipeline.sweep import ROW_STATUS
 from pipeline.validate import ConfigError, validate_config, validate_robot
 
 
@@ -90,18 +92,59 @@ def _fmt(value) -> str:
     return "n/a" if value is None else f"{value:.3f}"
 
 
+EXPECTED_ERRORS = (ConfigError, StoreError, TaskFailed, ExecutorError, KeyError, FileNotFoundError)
+EXIT_ERROR = 2  # a bad config, store or task: the message names the culprit
+EXIT_CRASH = 1  # anything else (a bug): the traceback is in the row's status file and on stderr
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
-    # Plain data before anything reaches a task: resolvers such as ${hydra:...} do not work in workers.
-    config = OmegaConf.to_container(cfg, resolve=True)
+    hydra_cfg = HydraConfig.get()
+    run_dir = Path(hydra_cfg.runtime.output_dir)
+    in_sweep = hydra_cfg.mode == RunMode.MULTIRUN
+    started = time.perf_counter()
     try:
+        # Plain data before anything reaches a task: resolvers such as ${hydra:...} do not work in workers.
+        config = OmegaConf.to_container(cfg, resolve=True)
         run(config, run_dir)
-    except (ConfigError, StoreError, TaskFailed, ExecutorError, KeyError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    except Exception as err:
+        expected = isinstance(err, EXPECTED_ERRORS)
+        status = EXIT_ERROR if expected else EXIT_CRASH
+        if not in_sweep:
+            if not expected:
+                raise  # a bug: the traceback, as Python prints it
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(status)
+        # In a sweep one bad row must not end the others: record it, and let the sweep's end report it
+        # (pipeline.sweep.SweepSummary, which exits non-zero). Hydra's runner does not catch SystemExit.
+        detail = str(err) if expected else traceback.format_exc()
+        print(f"error: row {hydra_cfg.job.num} ({' '.join(hydra_cfg.overrides.task)}): {detail}", file=sys.stderr)
+        write_row_status(run_dir, hydra_cfg, "failed", time.perf_counter() - started,
+                         error=f"{type(err).__name__}: {err}", exit_status=status,
+                         traceback=None if expected else detail, config=_plain(cfg))
+        return
+    if in_sweep:
+        write_row_status(run_dir, hydra_cfg, "ok", time.perf_counter() - started)
+
+
+def _plain(cfg: DictConfig):
+    try:
+        return OmegaConf.to_container(cfg, resolve=True)
+    except Exception:  # an unresolvable interpolation may be the row's very error
+        return OmegaConf.to_container(cfg, resolve=False)
+
+
+def write_row_status(run_dir: Path, hydra_cfg, status: str, seconds: float, **fields) -> None:
+    """`row.json` in a sweep row's folder: what the sweep summary reads (written atomically)."""
+    row = {"num": int(hydra_cfg.job.num), "overrides": list(hydra_cfg.overrides.task), "status": status,
+           "run_dir": str(run_dir), "seconds": seconds, **{k: v for k, v in fields.items() if v is not None}}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tmp = run_dir / ".row.json.tmp"
+    tmp.write_text(json.dumps(row, indent=1))
+    os.replace(tmp, run_dir / ROW_STATUS)
 
 
 if __name__ == "__main__":

@@ -37,3 +37,25 @@ def test_unknown_group_option_is_named(tmp_path):
     proc = _run(tmp_path, "corpus=teapots")
     assert proc.returncode != 0
     assert "corpus/teapots" in proc.stderr
+
+
+def test_a_failing_sweep_row_is_recorded_and_the_others_run(tmp_path):
+    import json
+
+    sweep = tmp_path / "sweep"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline", "-m", "+experiment=smoke", "scene.n_objects=-1,3", "scene.n_train=1",
+         "scene.n_val=1", "scene.n_test=1", "train.max_epochs=1", f"store.root={tmp_path / 'store'}",
+         f"hydra.sweep.dir={sweep}", "progress=false"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    summary = json.loads((sweep / "sweep_summary.json").read_text())
+    assert (summary["n_rows"], summary["n_ok"], summary["n_failed"]) == (2, 1, 1)
+    [failed] = summary["failed"]
+    assert failed["num"] == 0 and "scene.n_objects=-1" in failed["overrides"]
+    assert failed["exit_status"] == 2 and "scene.n_objects=-1: must be a positive integer" in failed["error"]
+    assert failed["config"]["scene"]["n_objects"] == -1
+    assert "failed row 0" in proc.stderr and "scene.n_objects=-1" in proc.stderr
+    # the second row ran to the end: its manifest holds its metrics
+    manifest = json.loads((sweep / "1" / "manifest.json").read_text())
+    assert manifest["metrics"]["n_proposals"] > 0
+    assert json.loads((sweep / "1" / "row.json").read_text())["status"] == "ok"
