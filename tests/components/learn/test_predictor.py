@@ -89,11 +89,52 @@ def test_cli_writes_p_and_rejects_bad_files(artifact, tmp_path):
     np.save(tmp_path / "d.npy", depth)
     table.to_csv(tmp_path / "p.csv", index=False)
     ok = subprocess.run([sys.executable, "-m", "pipeline.predict", "--checkpoint", str(path), "--depth", str(tmp_path / "d.npy"),
-                         "--proposals", str(tmp_path / "p.csv"), "--out", str(tmp_path / "out.csv")],
+                         "--proposals", str(tmp_path / "p.csv"), "--out", str(tmp_path / "out.csv"), "--threshold", "0.5"],
                         capture_output=True, text=True, timeout=120)
     assert ok.returncode == 0, ok.stderr
     assert len(pd.read_csv(tmp_path / "out.csv")["p"]) == len(table)
     table.drop(columns=["u"]).to_csv(tmp_path / "bad.csv", index=False)
     bad = subprocess.run([sys.executable, "-m", "pipeline.predict", "--checkpoint", str(path), "--depth", str(tmp_path / "d.npy"),
-                          "--proposals", str(tmp_path / "bad.csv")], capture_output=True, text=True, timeout=120)
+                          "--proposals", str(tmp_path / "bad.csv"), "--threshold", "0.5"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "missing column(s) ['u']" in bad.stderr
+
+
+def _predict_cli(path, tmp_path, *extra):
+    depth, table = _scene()
+    np.save(tmp_path / "d.npy", depth)
+    table.to_csv(tmp_path / "p.csv", index=False)
+    return subprocess.run([sys.executable, "-m", "pipeline.predict", "--checkpoint", str(path), "--depth",
+                           str(tmp_path / "d.npy"), "--proposals", str(tmp_path / "p.csv"), "--out",
+                           str(tmp_path / "out.csv"), *extra], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_uses_the_calibrated_threshold_of_the_models_evaluation(tmp_path_factory, tmp_path):
+    torch.manual_seed(1)
+    model = VGG16FCN(in_channels=8, width=0.0625)
+    with torch.no_grad():  # an untrained FCN predicts about 0.5 everywhere: spread its outputs
+        for weight in model.parameters():
+            weight.normal_(0.0, 0.5)
+    store = Store(tmp_path_factory.mktemp("calibrated"))
+    store.prepare()
+    blob = np.frombuffer(state_dict_to_bytes(model.state_dict()), dtype=np.uint8)
+    path = store.write("train", "k", StageOutput({"checkpoint": blob}, {"model": model.config()}), {"stage": "train"})
+    missing = _predict_cli(path, tmp_path)
+    assert missing.returncode == 2 and "no evaluate artifact" in missing.stderr and "--threshold 0.5" in missing.stderr
+    by_hand = _predict_cli(path, tmp_path, "--threshold", "0.5")
+    assert by_hand.returncode == 0, by_hand.stderr
+    p = pd.read_csv(tmp_path / "out.csv")["p"].to_numpy()
+    threshold = float(np.median(p))  # a threshold that splits this scene's proposals
+    store.write("evaluate", "e", StageOutput({}, {"metrics": {"calibrated": {"target_safety": 0.95,
+                                                                               "threshold": threshold}}}),
+                {"stage": "evaluate", "inputs": {"train": "k"}})
+    store.write("evaluate", "other", StageOutput({}, {"metrics": {"calibrated": {"target_safety": 0.95,
+                                                                                   "threshold": 0.01}}}),
+                {"stage": "evaluate", "inputs": {"train": "another-model"}})
+    ok = _predict_cli(path, tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    out = pd.read_csv(tmp_path / "out.csv")
+    assert (out["reachable"] == (out["p"] >= threshold)).all() and 0 < out["reachable"].sum() < len(out)
+    assert f"p >= {threshold:.3f} (calibrated" in ok.stderr
+    wrong = _predict_cli(path, tmp_path, "--evaluate", str(store.path("evaluate", "other")))
+    assert wrong.returncode == 2 and "evaluated train artifact another-model, not k" in wrong.stderr
+    assert _predict_cli(path, tmp_path, "--threshold", "1.5").returncode == 2
