@@ -400,7 +400,7 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     arrays = {"checkpoint": blob, **{f"history/{k}": v for k, v in history.items()}}
     return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
-                                "blank_depth": blank_depth})
+                                "blank_depth": blank_depth, **_torch_runtime(ctx)})
 
 
 def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.ndarray]:
@@ -475,4 +475,12 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
             at = binary_metrics(p, y, mask, threshold=calibration.threshold).to_dict()
             calibrated.update(test_safety=at["safety"], test_recall=at["recall"], test_accuracy=at["accuracy"])
         metrics["calibrated"] = calibrated
-    return StageOutput(arrays, {"metrics": metrics, "n_scenes": int(p.shape[0])})
+    return StageOutput(arrays, {"metrics": metrics, "n_scenes": int(p.shape[0]), **_torch_runtime(ctx)})
+
+
+def _torch_runtime(ctx: RunContext) -> dict:
+    """Where a model stage ran: the device is no part of its key (CPU and CUDA results differ in the last
+    bits), so the artifact says which one made it, and with which torch."""
+    import torch
+
+    return {"device": str(ctx.device), "torch_version": torch.__version__}

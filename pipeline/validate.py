@@ -18,6 +18,22 @@ def _positive_int(config: dict, path: str, allow_zero: bool = False) -> None:
         raise ConfigError(f"{path}={value!r}: must be {need}")
 
 
+def _check_device(key: str, device, local: bool) -> None:
+    """'cpu', 'cuda' or 'cuda:N'; where the tasks run here, CUDA must be present and N one of its devices."""
+    text = str(device)
+    kind, _, index = text.partition(":")
+    if not (text in ("cpu", "cuda") or kind == "cuda" and index.isdigit()):
+        raise ConfigError(f"{key}={device!r}: must be 'cpu', 'cuda' or 'cuda:N' (N = 0, 1, ...)")
+    if kind == "cuda" and local:
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ConfigError(f"{key}={device!r}: no CUDA device is available here")
+        count = torch.cuda.device_count()
+        if index and int(index) >= count:
+            raise ConfigError(f"{key}={device!r}: this machine has {count} CUDA device(s), cuda:0 ... cuda:{count - 1}")
+
+
 def validate_config(config: dict, robot: bool = True) -> None:
     """robot=False leaves out `validate_robot` (it imports torch and trimesh and loads every collision
     mesh, ~4 s): a run whose every artifact is cached never reads the robot, and calls it only when
@@ -29,15 +45,8 @@ def validate_config(config: dict, robot: bool = True) -> None:
     proposals = select(config, "grasps.max_proposals")
     if proposals is not None:
         _positive_int(config, "grasps.max_proposals")
-    device = select(config, "device")
-    if device not in ("cpu", "cuda") and not str(device).startswith("cuda:"):
-        raise ConfigError(f"device={device!r}: must be 'cpu' or 'cuda'")
     remote = select(config, "executor").get("name") == "distributed" and select(config, "executor").get("address")
-    if str(device).startswith("cuda") and not remote:  # on a cluster the workers hold the GPUs
-        import torch
-
-        if not torch.cuda.is_available():
-            raise ConfigError(f"device={device!r}: no CUDA device is available here")
+    _check_device("device", select(config, "device"), local=not remote)  # on a cluster the workers hold the GPUs
     if select(config, "model.width") <= 0:
         raise ConfigError(f"model.width={select(config, 'model.width')!r}: must be positive")
     step = select(config, "planner.max_joint_step")
@@ -120,6 +129,9 @@ def _validate_executor(config: dict) -> None:
     for name in ("n_workers", "threads_per_worker"):
         if name in executor and executor[name] is not None:
             _positive_int(config, f"executor.{name}")
+    if executor.get("train_device") is not None:  # every executor trains there (a cluster's workers hold the GPUs)
+        _check_device("executor.train_device", executor["train_device"],
+                      local=not (kind == "distributed" and executor.get("address")))
     if kind != "distributed":
         return
     for name in ("task_threads", "train_threads"):
@@ -138,15 +150,6 @@ def _validate_executor(config: dict) -> None:
                 for k, v in resources.items()):
             raise ConfigError(f"executor.{name}={resources!r}: must be a mapping of resource name to a positive "
                               "amount, e.g. {GPU: 1}")
-    device = executor.get("train_device")
-    if device is not None:
-        if device not in ("cpu", "cuda") and not str(device).startswith("cuda:"):
-            raise ConfigError(f"executor.train_device={device!r}: must be 'cpu', 'cuda' or null")
-        if str(device).startswith("cuda") and not address:
-            import torch
-
-            if not torch.cuda.is_available():
-                raise ConfigError(f"executor.train_device={device!r}: no CUDA device is available here")
     timeout = executor.get("connect_timeout_s", 30)
     if not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool) and timeout > 0):
         raise ConfigError(f"executor.connect_timeout_s={timeout!r}: must be a positive number of seconds")

@@ -48,6 +48,12 @@ def test_manifest_covers_all_stages_with_metrics(smoke):
     metrics = manifest["metrics"]
     assert 0.0 <= metrics["accuracy"] <= 1.0 and metrics["n_proposals"] > 0
     assert metrics["safety"] is None or 0.0 <= metrics["safety"] <= 1.0
+    import torch
+
+    for stage in ("train", "evaluate"):  # the device and torch that made the model stages' artifacts
+        [task] = cc.artifacts(manifest, stage)
+        attrs = cc.open_group(task["path"]).attrs
+        assert attrs["device"] == "cpu" and attrs["torch_version"] == torch.__version__
 
 
 def test_rerun_is_all_cached_and_partial_changes_recompute_only_downstream(smoke):

@@ -63,12 +63,33 @@ def _state_dict_numpy(model: nn.Module) -> dict[str, np.ndarray]:
     return {k: v.detach().cpu().numpy().copy() for k, v in model.state_dict().items()}
 
 
-def _check_device(device: str) -> str:
-    if device not in DEVICES:
-        raise ValueError(f"device must be one of {DEVICES}, got {device!r}")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device='cuda' requested but torch.cuda.is_available() is False")
-    return device
+def parse_device(device: str) -> tuple[str, int | None]:
+    """'cpu' -> ('cpu', None); 'cuda' -> ('cuda', None: the current device); 'cuda:N' -> ('cuda', N).
+    Anything else is a ValueError naming the value (no CUDA check here: see check_device)."""
+    text = str(device)
+    if text in DEVICES:
+        return text, None
+    kind, _, index = text.partition(":")
+    if kind == "cuda" and index.isdigit():
+        return "cuda", int(index)
+    raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N' (N = 0, 1, ...), got {device!r}")
+
+
+def check_device(device: str) -> str:
+    """The device, checked against this machine: CUDA must be there and 'cuda:N' must name one of its GPUs."""
+    kind, index = parse_device(device)
+    if kind == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device={device!r} requested but torch.cuda.is_available() is False")
+        count = torch.cuda.device_count()
+        if index is not None and index >= count:
+            raise ValueError(f"device={device!r}: this machine has {count} CUDA device(s) (cuda:0 ... cuda:{count - 1})")
+    return str(device)
+
+
+def _lightning_devices(device: str) -> tuple[str, int | list[int]]:
+    kind, index = parse_device(device)
+    return ("cpu", 1) if kind == "cpu" else ("gpu", [index if index is not None else torch.cuda.current_device()])
 
 
 @contextmanager
@@ -155,7 +176,7 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     """
     if not isinstance(params, TrainParams):
         raise TypeError(f"params must be a TrainParams, got {type(params).__name__}")
-    device = _check_device(device)
+    device = check_device(device)
     check_scene_arrays(x, y, mask, "train")
     if val is not None:
         check_scene_arrays(*val, name="val")  # its H, W may differ from the training set's: the net is an FCN
@@ -171,11 +192,12 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         torch.manual_seed(params.seed)  # fixes the weight initialisation
         module = ReachabilityModule(model_config, lr=params.lr, momentum=params.momentum,
                                     weight_decay=params.weight_decay, alpha=params.alpha, gamma=params.gamma,
-                                    targeted=params.targeted, channels_last=device == "cpu")
+                                    targeted=params.targeted, channels_last=parse_device(device)[0] == "cpu")
         module.keep_best = best_metric if keep_best else None
         data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val)
         logger = CSVLogger(save_dir=log_dir, name="", version="")
-        trainer = L.Trainer(accelerator=device, devices=1, max_epochs=params.max_epochs, deterministic=True,
+        accelerator, devices = _lightning_devices(device)
+        trainer = L.Trainer(accelerator=accelerator, devices=devices, max_epochs=params.max_epochs, deterministic=True,
                             logger=logger, log_every_n_steps=1, enable_checkpointing=False,
                             enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
                             limit_val_batches=1.0 if val is not None else 0)
@@ -219,7 +241,7 @@ def predict_proba(model_or_state, model_config: Mapping | None, x: np.ndarray, b
     model_or_state: a VGG16FCN (moved to `device`; its train/eval mode is restored afterwards), a state
     dict {name: array or tensor}, or the bytes of state_dict_to_bytes (these two need model_config).
     """
-    device = _check_device(device)
+    device = check_device(device)
     x = np.asarray(x)
     if x.ndim != 4:
         raise ValueError(f"x must be [N, C, H, W], got shape {x.shape}")

@@ -26,6 +26,8 @@ def _run(tmp_path, *overrides):
     ("scene.n_train=0", "scene.n_train=0"),
     ("grasps.max_proposals=0", "grasps.max_proposals=0"),
     ("device=tpu", "device='tpu'"),
+    ("device=cuda:x", "device='cuda:x': must be 'cpu', 'cuda' or 'cuda:N'"),
+    ("+executor.train_device=cuda:one", "executor.train_device='cuda:one': must be"),
 ])
 def test_invalid_values_are_named(tmp_path, override, message):
     proc = _run(tmp_path, override)

@@ -199,3 +199,21 @@ def test_keep_best_needs_val_and_a_known_metric(scenes, tmp_path):
     with pytest.raises(ValueError, match="best_metric must be one of"):
         train_fcn(*scenes, small_params(max_epochs=1), tmp_path, val=scenes, keep_best=True, best_metric="loss")
     assert train_fcn(*scenes, small_params(max_epochs=1), tmp_path / "noval").val_history == []
+
+
+def test_devices_parse_and_name_the_bad_one():
+    from components.learn.train import check_device, parse_device
+
+    assert parse_device("cpu") == ("cpu", None)
+    assert parse_device("cuda") == ("cuda", None)
+    assert parse_device("cuda:3") == ("cuda", 3)
+    for bad in ("tpu", "cuda:", "cuda:x", "cuda:-1", "gpu:0"):
+        with pytest.raises(ValueError, match=f"got {bad!r}"):
+            parse_device(bad)
+    assert check_device("cpu") == "cpu"
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="cuda:1"):
+            check_device("cuda:1")
+    else:
+        with pytest.raises(ValueError, match="CUDA device"):
+            check_device(f"cuda:{torch.cuda.device_count()}")
