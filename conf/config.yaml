@@ -62,7 +62,7 @@ evaluate:
   min_predicted: 50  # a calibrated threshold predicts at least this many validation proposals reachable
   confidence_z: 1.645  # ... and the one-sided 95% Wilson lower bound of its validation safety reaches the target
 
-progress: true
+progress: true  # log lines: per-stage counts done/total and an ETA, every 2 s on a terminal, 10 s into a log file
 
 hydra:
   job:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 import time
@@ -16,6 +17,8 @@ from pipeline.graph import build_tasks
 from pipeline.store import Store, StoreError
 from pipeline.sweep import ROW_STATUS
 from pipeline.validate import ConfigError, validate_config, validate_robot
+
+log = logging.getLogger("pipeline")
 
 
 def run(config: dict, run_dir: Path) -> dict:
@@ -50,14 +53,24 @@ def run(config: dict, run_dir: Path) -> dict:
     tmp.write_text(json.dumps(manifest, indent=1, allow_nan=False))
     os.replace(tmp, run_dir / "manifest.json")
     for line in stage_summary(records):
-        print(line)
+        log.info(line)
     for line in proposal_warnings(store, records):
-        print(f"warning: {line}", file=sys.stderr)
+        tell(logging.WARNING, f"warning: {line}")
     if metrics is not None:
-        print(f"[{config.get('name')}] accuracy {_fmt(metrics['accuracy'])}  safety "
+        log.info(f"[{config.get('name')}] accuracy {_fmt(metrics['accuracy'])}  safety "
               f"{_fmt(metrics['safety'])}  recall {_fmt(metrics.get('recall'))}  "
               f"proposals {metrics['n_proposals']}  ({manifest['seconds']:.1f} s)")
     return manifest
+
+
+def tell(level: int, message: str) -> None:
+    """A warning or error: on stderr (where a user and the tests look for it), and into the job's log
+    file (Hydra's file handler), without a second copy through the console handler on stdout."""
+    print(message, file=sys.stderr, flush=True)
+    record = log.makeRecord(log.name, level, __file__, 0, message, None, None)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)
 
 
 def all_cached(store: Store, tasks) -> bool:
@@ -116,12 +129,12 @@ def main(cfg: DictConfig) -> None:
         if not in_sweep:
             if not expected:
                 raise  # a bug: the traceback, as Python prints it
-            print(f"error: {err}", file=sys.stderr)
+            tell(logging.ERROR, f"error: {err}")
             sys.exit(status)
         # In a sweep one bad row must not end the others: record it, and let the sweep's end report it
         # (pipeline.sweep.SweepSummary, which exits non-zero). Hydra's runner does not catch SystemExit.
         detail = str(err) if expected else traceback.format_exc()
-        print(f"error: row {hydra_cfg.job.num} ({' '.join(hydra_cfg.overrides.task)}): {detail}", file=sys.stderr)
+        tell(logging.ERROR, f"error: row {hydra_cfg.job.num} ({' '.join(hydra_cfg.overrides.task)}): {detail}")
         write_row_status(run_dir, hydra_cfg, "failed", time.perf_counter() - started,
                          error=f"{type(err).__name__}: {err}", exit_status=status,
                          traceback=None if expected else detail, config=_plain(cfg))

@@ -16,12 +16,14 @@ from dataclasses import dataclass, field
 import dask
 import dask.multiprocessing
 import dask.threaded
-from dask.diagnostics import ProgressBar
 
 from pipeline.graph import Task
 from pipeline.plan import plan_tasks, task_record
+from pipeline.progress import DaskProgress, StageProgress
 from pipeline.stage import STAGES, RunContext
 from pipeline.store import CorruptArtifact, Store
+
+log = logging.getLogger("pipeline.run")
 
 RUN_SPECIFIC_SUFFIX = "_seconds"  # attrs named *_seconds are measurements of this run: manifest, not artifact
 
@@ -230,7 +232,13 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
     timings["plan_seconds"] = plan.seconds
     computed = {}
     if plan.compute:
-        computed = {(r["stage"], r["key"]): r for r in _run_graph(plan.compute, runtime, executor, progress, timings)}
+        if progress:
+            log.info(f"{len(plan.compute)} tasks to compute, {len(tasks) - len(plan.compute)} cached "
+                     f"(plan {plan.seconds:.1f} s)")
+        tracker = StageProgress([t.stage for t in plan.compute],
+                                per_scene={t.stage for t in plan.compute if STAGES[t.stage].per_scene}) \
+            if progress else None
+        computed = {(r["stage"], r["key"]): r for r in _run_graph(plan.compute, runtime, executor, tracker, timings)}
     else:
         timings["preload_seconds"] = 0.0
     records = []
@@ -242,7 +250,8 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
     return records
 
 
-def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool, timings: dict) -> list[dict]:
+def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: StageProgress | None,
+               timings: dict) -> list[dict]:
     graph = build_graph(tasks, runtime, executor)
     kind = executor.get("name", "threads")
     stage_names = tuple(dict.fromkeys(t.stage for t in tasks))
@@ -254,11 +263,9 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: bo
     workers = int(executor.get("n_workers") or 1)
     if kind in ("sync", "threads"):  # process workers preload in their initializer
         timings["preload_seconds"] = _preload(stage_names)
+    callbacks = DaskProgress(progress) if progress is not None else contextlib.nullcontext()
     if kind == "sync":
-        with _keep_streams():
-            if progress:
-                with ProgressBar(out=sys.stderr, dt=0.5):
-                    return dask.get(graph, "collect")
+        with _keep_streams(), callbacks:
             return dask.get(graph, "collect")
     if kind == "threads":
         get, pool = dask.threaded.get, concurrent.futures.ThreadPoolExecutor(workers)
@@ -269,10 +276,7 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: bo
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
     try:
-        with _keep_streams():
-            if progress:
-                with ProgressBar(out=sys.stderr, dt=0.5):
-                    return get(graph, "collect", pool=pool)
+        with _keep_streams(), callbacks:
             return get(graph, "collect", pool=pool)
     finally:
         # When a task fails, dask raises at once while other tasks are still running: wait for them, so that
@@ -356,7 +360,7 @@ def _announce(client, address) -> None:
     except ImportError:
         served = " (diagnostic pages need bokeh>=3.1 on the scheduler)"
     where = f"scheduler {address}" if address else f"LocalCluster at {client.scheduler.address}"
-    print(f"dask: {where}, dashboard {link}{served}", flush=True)
+    log.info(f"dask: {where}, dashboard {link}{served}")
 
 
 def _check_resources(client, executor: dict, timeout: float) -> None:
@@ -386,14 +390,21 @@ def _accepts_n_workers(client) -> bool:
     return "n_workers" in inspect.signature(client.scheduler_info).parameters
 
 
-def run_on_client(client, graph, progress: bool = True) -> list[dict]:
-    from distributed import KilledWorker, progress as progress_bar
+def run_on_client(client, graph, progress: StageProgress | None = None) -> list[dict]:
+    from distributed import KilledWorker, as_completed
 
-    futures = client.get(graph, ["collect"], sync=False)
+    task_keys = [k for k in dict(graph) if k not in ("collect", "labels-done")] if progress is not None else []
+    futures = client.get(graph, [*task_keys, "collect"], sync=False)
     try:
-        if progress:
-            progress_bar(futures)
-        [records] = client.gather(futures)
+        if progress is not None:
+            stage_of = {k: k.split("-", 1)[0] for k in task_keys}  # task ids are "<stage>-<key>"
+            for future in as_completed(futures[:-1]):
+                if future.status == "finished":
+                    progress.task_done(stage_of[future.key])
+                else:
+                    break  # an error: gather below raises it
+            progress.emit()
+        records = client.gather(futures[-1])
         return records
     except KilledWorker as err:
         raise TaskFailed(f"task {err.task!r} killed its worker too often ({err}): see the worker logs") from err

@@ -377,23 +377,29 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
         "seed": seed, "num_threads": num_threads})
 
 
-@register("train", "2", reads=("model", "train", "loss", "seed"), inputs=("encode@train",), per_scene=False)
+@register("train", "2", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
+          per_scene=False)
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    """The validation scenes are scored after every epoch (logged, and kept in `history/val_*`); they do
+    not change the weights: validation draws no randomness, so the weights are those trained without it."""
     from components.learn.train import state_dict_to_bytes, train_fcn
 
     x, y, mask = _stack(inputs, "encode@train/")
+    val = _stack(inputs, "encode@val/") if any(n.startswith("encode@val/") for n in inputs) else None
     blank_depth = bool(params["model"].get("blank_depth", False))
     if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
         x[:, 0] = 0.0
+        if val is not None:
+            val[0][:, 0] = 0.0
     # The seed follows the training set's keys and the experiment seed, nothing global. `+train.replicate=N`
     # (absent from the config, so default keys stay) retrains the same data from another initialisation and
     # batch order: the run-to-run spread of a row.
-    seed_parts = ["train", params["seed"], sorted(v.key for v in inputs.values())]
+    seed_parts = ["train", params["seed"], sorted(v.key for n, v in inputs.items() if n.startswith("encode@train/"))]
     if params["train"].get("replicate", 0):
         seed_parts.append(int(params["train"]["replicate"]))
     train_params = train_params_from_config(params, seed=derive_seed(*seed_parts) % (2**31),
                                             num_threads=ctx.num_threads)
-    result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device)
+    result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device, val=val)
     blob = np.frombuffer(state_dict_to_bytes(result.state_dict), dtype=np.uint8)
     history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)
                for k in result.history[0] if k != "epoch"} if result.history else {}

@@ -50,6 +50,9 @@ def test_manifest_covers_all_stages_with_metrics(smoke):
     assert metrics["safety"] is None or 0.0 <= metrics["safety"] <= 1.0
     import torch
 
+    job_log = (smoke[0] / "run1" / "__main__.log").read_text()  # Hydra's job log: epochs and the summary
+    assert "train epoch 2/2: loss" in job_log and "val accuracy" in job_log
+    assert "[smoke] accuracy" in job_log and "evaluate       1 computed" in job_log
     for stage in ("train", "evaluate"):  # the device and torch that made the model stages' artifacts
         [task] = cc.artifacts(manifest, stage)
         attrs = cc.open_group(task["path"]).attrs

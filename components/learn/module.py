@@ -1,7 +1,9 @@
 """Lightning wrappers: the reachability training module and an in-memory scene data module."""
 from __future__ import annotations
 
+import logging
 import math
+import time
 
 import lightning as L
 import numpy as np
@@ -13,6 +15,19 @@ from components.evaluate.metrics import ReachabilityMetrics
 from components.learn.encode import N_CHANNELS
 from components.learn.fcn import build_model
 from components.learn.focal import sigmoid_focal_loss
+
+log = logging.getLogger("components.learn.train")
+
+
+def epoch_line(entry: dict, max_epochs: int | None) -> str:
+    """One log line per training epoch: train loss, and the validation scenes' loss and accuracy."""
+    of = f"/{max_epochs}" if max_epochs else ""
+    parts = [f"train epoch {entry['epoch'] + 1}{of}: loss {entry['train_loss']:.5f}"]
+    if "val_loss" in entry:
+        accuracy = entry.get("val_accuracy")
+        parts.append(f"val loss {entry['val_loss']:.5f}, val accuracy "
+                     f"{'n/a' if accuracy is None else f'{accuracy:.3f}'} (n {entry.get('val_n_proposals')})")
+    return ", ".join(parts)
 
 
 def check_scene_arrays(x: np.ndarray, y: np.ndarray, mask: np.ndarray, name: str = "train") -> None:
@@ -144,12 +159,17 @@ class ReachabilityModule(L.LightningModule):
         self._val_loss_sum, self._val_scenes = 0.0, 0
         self._val_counts.zero_()
 
+    def on_train_epoch_start(self) -> None:
+        self._epoch_started = time.perf_counter()
+
     def on_train_epoch_end(self) -> None:
         # Validation (when present) has already run for this epoch, so its results are in _pending_val.
         entry = {"epoch": int(self.current_epoch),
                  "train_loss": self._train_loss_sum / max(self._train_scenes, 1)}
         entry.update(self._pending_val)
         self.history.append(entry)
+        seconds = time.perf_counter() - getattr(self, "_epoch_started", time.perf_counter())
+        log.info(epoch_line(entry, self.trainer.max_epochs if self._trainer is not None else None) + f" ({seconds:.1f} s)")
         self._train_loss_sum, self._train_scenes, self._pending_val = 0.0, 0, {}
         if self.keep_best is not None and self._improves(entry.get(self.keep_best)):
             self.best_epoch = entry["epoch"]
