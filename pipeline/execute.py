@@ -128,7 +128,9 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     _set_threads(threads)
     log_dir = os.path.join(runtime.log_dir, task.stage, task.key[:16]) if runtime.log_dir else None
     device = runtime.device if stage.per_scene or not runtime.aggregate_device else runtime.aggregate_device
-    context = RunContext(device=device, num_threads=threads, log_dir=log_dir)
+    work_dir = store.work_dir(task.stage, task.key) if stage.resumable else None
+    context = RunContext(device=device, num_threads=threads, log_dir=log_dir,
+                         work_dir=None if work_dir is None else str(work_dir))
     try:
         inputs = {name: store.open(stage_name, key) for name, (stage_name, key) in task.inputs.items()}
         output = stage.fn(task.params, inputs, context)
@@ -141,6 +143,8 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
         if task.split is not None:
             attrs.update(split=task.split, scene_index=task.scene)
         store.write(task.stage, task.key, output, attrs)
+        if work_dir is not None:
+            store.drop_work_dir(task.stage, task.key)
     except TaskFailed:
         raise
     except CorruptArtifact as err:

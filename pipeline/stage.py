@@ -54,6 +54,8 @@ class Stage:
     # per-scene stages: the scene roles it runs for (None: every scene), e.g. a measurement that only
     # evaluation needs runs for the val and test scenes alone
     roles: tuple[str, ...] | None = None
+    # gets RunContext.work_dir: a folder kept for the task's key until its artifact is written
+    resumable: bool = False
 
     def active_inputs(self, params: dict) -> tuple[str, ...]:
         """The inputs of a task with these params: the declared ones, then the optional ones that apply."""
@@ -67,6 +69,9 @@ class RunContext:
     device: str = "cpu"
     num_threads: int = 1
     log_dir: str | None = None
+    # A folder that outlives a killed run, kept for this task's key until its artifact is written: work a
+    # stage may resume from (training checkpoints). None where the store cannot keep one.
+    work_dir: str | None = None
 
 
 STAGES: dict[str, Stage] = {}
@@ -74,7 +79,7 @@ STAGES: dict[str, Stage] = {}
 
 def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True,
              optional_inputs: dict[str, Callable[[dict], bool]] | None = None, imports: tuple[str, ...] = (),
-             roles: tuple[str, ...] | None = None):
+             roles: tuple[str, ...] | None = None, resumable: bool = False):
     """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
 
     Per-scene stages name other per-scene stages as inputs. Aggregate stages (per_scene=False) name
@@ -83,7 +88,9 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
     where the predicate holds for its params; it then enters the task's key like any input, and it may
     name a stage registered later (tasks are ordered by their dependencies). `imports`: modules the
     function imports lazily, preloaded by every worker before its first task (see `preload`). `roles`
-    (per-scene stages): the scene roles the stage runs for; None runs it for every scene."""
+    (per-scene stages): the scene roles the stage runs for; None runs it for every scene. `resumable`: the
+    task gets a work folder (RunContext.work_dir) that survives a killed run and goes once its artifact
+    is written."""
 
     def wrap(fn):
         if name in STAGES:
@@ -92,7 +99,7 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
             raise ValueError(f"stage {name!r}: optional inputs and roles are for per-scene stages")
         STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene,
                              tuple((optional_inputs or {}).items()), tuple(imports),
-                             None if roles is None else tuple(roles))
+                             None if roles is None else tuple(roles), bool(resumable))
         return fn
 
     return wrap

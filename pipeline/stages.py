@@ -9,7 +9,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from pipeline.keys import derive_seed
+from pipeline.keys import canonical_json, derive_seed
 from pipeline.stage import ArtifactView, RunContext, StageOutput, register
 
 # ---------------------------------------------------------------- helpers shared by adapters
@@ -53,7 +53,6 @@ def robot_model(scene: ArtifactView, device: str = "cpu"):
     prune and plan_check of every scene otherwise). Per thread, not per process: the model carries
     torch state that concurrent tasks should not share."""
     from components.robot.model import RobotModel, RobotSpec
-    from pipeline.keys import canonical_json
 
     cache = _MODELS.__dict__.setdefault("models", OrderedDict())
     key = (canonical_json(scene.attrs["robot"]), str(device))
@@ -73,7 +72,6 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
     one scene share one (its distance field and sphere fit are the expensive part)."""
     from components.collision import RobotCollisionChecker
     from components.collision.fast import FastCollisionChecker, FastParams
-    from pipeline.keys import canonical_json
 
     collision = collision or {"name": "exact"}
     name = collision.get("name", "exact")
@@ -377,11 +375,13 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
         "seed": seed, "num_threads": num_threads})
 
 
-@register("train", "2", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
-          per_scene=False)
+@register("train", "3", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
+          per_scene=False, resumable=True)
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The validation scenes are scored after every epoch (logged, and kept in `history/val_*`); they do
-    not change the weights: validation draws no randomness, so the weights are those trained without it."""
+    not change the weights: validation draws no randomness, so the weights are those trained without it.
+    A checkpoint after every epoch sits in the task's work folder: a killed run's successor resumes there.
+    `checkpoint` holds the weights as a safetensors file (its header also holds the model config)."""
     from components.learn.train import state_dict_to_bytes, train_fcn
 
     x, y, mask = _stack(inputs, "encode@train/")
@@ -399,14 +399,17 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         seed_parts.append(int(params["train"]["replicate"]))
     train_params = train_params_from_config(params, seed=derive_seed(*seed_parts) % (2**31),
                                             num_threads=ctx.num_threads)
-    result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device, val=val)
-    blob = np.frombuffer(state_dict_to_bytes(result.state_dict), dtype=np.uint8)
+    result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device, val=val,
+                       resume_dir=ctx.work_dir)
+    blob = np.frombuffer(state_dict_to_bytes(result.state_dict, {"model_config": canonical_json(result.model_config)}),
+                         dtype=np.uint8)
     history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)
                for k in result.history[0] if k != "epoch"} if result.history else {}
     arrays = {"checkpoint": blob, **{f"history/{k}": v for k, v in history.items()}}
     return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
-                                "blank_depth": blank_depth, **_torch_runtime(ctx)})
+                                "blank_depth": blank_depth, "checkpoint_format": "safetensors",
+                                **_torch_runtime(ctx)})
 
 
 def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.ndarray]:

@@ -27,6 +27,7 @@ from pipeline.stage import ArtifactView, StageOutput
 STORE_FORMAT = 1  # bump when the on-disk layout of artifacts changes incompatibly
 MARKER = ".reachfcn-store.json"  # {"store_format": N} at the store root (dot-named: not an artifact)
 TMP_PREFIX = ".tmp-"  # work in progress, beside the final artifact
+WORK_DIR = ".work"  # resumable work of tasks whose artifact is not written yet (pipeline.store.Store.work_dir)
 CORRUPT_PREFIX = ".corrupt-"  # an artifact that failed verification, moved aside (kept for inspection)
 
 
@@ -201,6 +202,22 @@ class Store:
                 pass
         else:
             shutil.rmtree(path, ignore_errors=True)
+
+    # ---------------------------------------------------------------- resumable work
+
+    def work_dir(self, stage: str, key: str) -> Path | None:
+        """A local folder kept for (stage, key) until its artifact is written: a task keeps work there that
+        a later run with the same key may pick up (training checkpoints). None on an object store (a task
+        there starts over). Under `.work/`, which no artifact check reads."""
+        if self.url:
+            return None
+        path = self.root / WORK_DIR / stage / key
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+
+    def drop_work_dir(self, stage: str, key: str) -> None:
+        if not self.url:
+            shutil.rmtree(self.root / WORK_DIR / stage / key, ignore_errors=True)
 
     # ---------------------------------------------------------------- artifacts
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 
 import lightning as L
@@ -56,6 +57,25 @@ def _tensor(a: np.ndarray) -> Tensor:
     return torch.from_numpy(a) if a.flags.writeable else torch.from_numpy(a.copy())
 
 
+class EpochShuffle(torch.utils.data.Sampler):
+    """Epoch e visits the scenes in a permutation drawn from a generator seeded with (seed, e): the order
+    differs between epochs, yet is a pure function of (seed, e), so a fit resumed from a checkpoint after
+    epoch e sees the same orders as one run straight through. Lightning calls set_epoch before each epoch."""
+
+    def __init__(self, n: int, seed: int):
+        self.n, self.seed, self.epoch = int(n), int(seed), 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __iter__(self):
+        seed = int(np.random.SeedSequence([self.seed, self.epoch]).generate_state(1, dtype=np.uint64)[0] >> 1)
+        return iter(torch.randperm(self.n, generator=torch.Generator().manual_seed(seed)).tolist())
+
+    def __len__(self) -> int:
+        return self.n
+
+
 class SceneDataModule(L.LightningDataModule):
     """In-memory scenes; the training set is reshuffled every epoch by a generator seeded with `seed`."""
 
@@ -71,10 +91,8 @@ class SceneDataModule(L.LightningDataModule):
         self.val_set = None if val is None else TensorDataset(*(_tensor(a) for a in val))
 
     def train_dataloader(self) -> DataLoader:
-        # One generator for the whole fit: each epoch draws the next permutation from it, so the order
-        # differs between epochs yet is a pure function of the seed. Workers = 0 keeps it in-process.
-        generator = torch.Generator().manual_seed(self.seed)
-        return DataLoader(self.train_set, batch_size=self.batch_size, shuffle=True, generator=generator,
+        # Workers = 0 keeps the data in-process; the order is EpochShuffle's (resumable).
+        return DataLoader(self.train_set, batch_size=self.batch_size, sampler=EpochShuffle(len(self.train_set), self.seed),
                           num_workers=0)
 
     def val_dataloader(self) -> DataLoader | list:
@@ -111,6 +129,7 @@ class ReachabilityModule(L.LightningModule):
         # keep_best: the history key ("val_loss", "val_accuracy", ...) whose best epoch's weights are kept
         # in best_state (a copy, on CPU): the lowest for a loss, the highest otherwise; NaN never wins.
         self.keep_best: str | None = None
+        self.resume_file: str | None = None  # set by train_fcn(resume_dir=...): a checkpoint after every epoch
         self.best_epoch: int | None = None
         self.best_state: dict[str, Tensor] | None = None
 
@@ -174,6 +193,20 @@ class ReachabilityModule(L.LightningModule):
         if self.keep_best is not None and self._improves(entry.get(self.keep_best)):
             self.best_epoch = entry["epoch"]
             self.best_state = {k: v.detach().to("cpu", copy=True) for k, v in self.model.state_dict().items()}
+        if self.resume_file is not None:  # write elsewhere, then rename: a kill never leaves half a file
+            tmp = f"{self.resume_file}.tmp"
+            self.trainer.save_checkpoint(tmp)
+            os.replace(tmp, self.resume_file)
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["reachfcn"] = {"history": self.history, "best_epoch": self.best_epoch,
+                                  "best_state": self.best_state}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        state = checkpoint.get("reachfcn") or {}
+        self.history = list(state.get("history", []))
+        self.best_epoch = state.get("best_epoch")
+        self.best_state = state.get("best_state")
 
     def _improves(self, value) -> bool:
         if value is None or math.isnan(value):

@@ -22,6 +22,7 @@ from components.learn.module import ReachabilityModule, SceneDataModule, check_s
 from components.learn.params import TrainParams
 
 DEVICES = ("cpu", "cuda")
+log = logging.getLogger("components.learn.train")
 
 
 @dataclass
@@ -42,21 +43,33 @@ class TrainResult:
                 if "val_loss" in h]
 
 
-def state_dict_to_bytes(state_dict: Mapping) -> bytes:
-    """torch.save of {name: tensor}; numpy arrays are converted. Loadable with weights_only=True."""
-    tensors = {str(k): (v.detach().cpu() if isinstance(v, torch.Tensor) else torch.from_numpy(np.array(v)))
-               for k, v in state_dict.items()}
-    buffer = io.BytesIO()
-    torch.save(tensors, buffer)
-    return buffer.getvalue()
+def state_dict_to_bytes(state_dict: Mapping, metadata: Mapping[str, str] | None = None) -> bytes:
+    """The weights {name: tensor or array} as one safetensors file (bytes): portable, and loaded without
+    unpickling anything (safetensors.numpy.load, safetensors.torch.load, or any safetensors reader).
+    `metadata`: str -> str pairs kept in the file's header (e.g. the model config as JSON)."""
+    from safetensors.numpy import save
+
+    # .copy(order="C"), not np.ascontiguousarray: that makes 0-d arrays (BatchNorm's counters) 1-d
+    arrays = {str(k): (v.detach().cpu().numpy() if isinstance(v, torch.Tensor) else np.asarray(v)).copy(order="C")
+              for k, v in state_dict.items()}
+    return save(arrays, metadata=None if metadata is None else {str(k): str(v) for k, v in metadata.items()})
 
 
 def load_state_dict_bytes(b: bytes) -> dict[str, np.ndarray]:
-    """Inverse of state_dict_to_bytes; weights_only=True refuses anything but tensors and plain containers."""
-    loaded = torch.load(io.BytesIO(b), map_location="cpu", weights_only=True)
-    if not isinstance(loaded, dict) or not all(isinstance(v, torch.Tensor) for v in loaded.values()):
-        raise ValueError("bytes do not hold a {name: tensor} state dict")
-    return {k: v.numpy() for k, v in loaded.items()}
+    """Inverse of state_dict_to_bytes. Train artifacts written before the safetensors format hold a
+    torch.save blob (a zip): those load with weights_only=True, which refuses anything but tensors."""
+    b = bytes(b)
+    if b[:2] == b"PK":  # the earlier format
+        loaded = torch.load(io.BytesIO(b), map_location="cpu", weights_only=True)
+        if not isinstance(loaded, dict) or not all(isinstance(v, torch.Tensor) for v in loaded.values()):
+            raise ValueError("bytes do not hold a {name: tensor} state dict")
+        return {k: v.numpy() for k, v in loaded.items()}
+    from safetensors.numpy import load
+
+    try:
+        return dict(load(b))
+    except Exception as err:  # safetensors raises its own error types for a bad header
+        raise ValueError(f"bytes are neither a safetensors file nor a weights-only torch state dict: {err}") from err
 
 
 def _state_dict_numpy(model: nn.Module) -> dict[str, np.ndarray]:
@@ -161,12 +174,18 @@ BEST_METRICS = ("val_loss", "val_accuracy", "val_safety", "val_recall")  # the l
 
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
               val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu",
-              keep_best: bool = False, best_metric: str = "val_loss") -> TrainResult:
+              keep_best: bool = False, best_metric: str = "val_loss",
+              resume_dir: str | os.PathLike | None = None) -> TrainResult:
     """Train a fresh VGG16FCN on scenes x [N, 8, H, W] float32, y [N, H, W] uint8, mask [N, H, W] bool.
 
     Deterministic: the same inputs, params and device give bit-identical weights on CPU (weights drawn after
-    torch.manual_seed(params.seed); epoch shuffles from a generator seeded with params.seed). Training
-    curves go to <log_dir>/metrics.csv; no checkpoints are written.
+    torch.manual_seed(params.seed); epoch e's shuffle from a generator seeded with (params.seed, e)). Training
+    curves go to <log_dir>/metrics.csv.
+
+    resume_dir: after every epoch a Lightning checkpoint (weights, optimizer, loops, history) replaces
+    <resume_dir>/last.ckpt atomically; a later call with the same inputs and params resumes from it and
+    returns bit-identical weights to a run that was never stopped. Only our own work folder is read
+    there (the file is a pickle, like every Lightning checkpoint): keep it out of shared places.
 
     val: scenes scored after every epoch (one forward pass each, no gradient: a small share of an epoch's
     time); their metrics are in `history` / `val_history`. keep_best (needs val): return the weights of
@@ -202,7 +221,11 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
                             enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
                             limit_val_batches=1.0 if val is not None else 0)
         start = time.perf_counter()
-        trainer.fit(module, datamodule=data)
+        resume_from = None
+        if resume_dir is not None:
+            module.resume_file = os.path.join(os.fspath(resume_dir), RESUME_FILE)
+            resume_from = _usable_checkpoint(module.resume_file)
+        trainer.fit(module, datamodule=data, ckpt_path=resume_from)
         seconds = time.perf_counter() - start
         logger.finalize("success")
 
@@ -216,6 +239,23 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
                        metrics_csv=metrics_csv if os.path.exists(metrics_csv) else None,
                        best_epoch=module.best_epoch if keep_best else None,
                        best_metric=best_metric if keep_best else None)
+
+
+RESUME_FILE = "last.ckpt"
+
+
+def _usable_checkpoint(path: str) -> str | None:
+    """`path` if it holds a checkpoint that loads, else None (a file cut off by a kill is removed)."""
+    if not os.path.exists(path):
+        return None
+    try:
+        torch.load(path, map_location="cpu", weights_only=False)  # our own file, written by save_checkpoint
+    except Exception as err:
+        log.warning(f"{path}: unreadable checkpoint ({type(err).__name__}: {err}); training from the start")
+        os.remove(path)
+        return None
+    log.info(f"resuming training from {path}")
+    return path
 
 
 def _resolve_model(model_or_state, model_config: Mapping | None) -> nn.Module:

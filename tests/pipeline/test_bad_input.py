@@ -209,24 +209,22 @@ def test_no_pickle_in_the_store(tiny):
     assert arrays > 0
 
 
-def test_checkpoint_loads_with_weights_only(tiny, monkeypatch):
+def test_weights_are_a_safetensors_file_loaded_without_unpickling(tiny, monkeypatch):
+    from safetensors.numpy import load
+
     from components.learn import train as train_module
 
     store, first = tiny
     task = next(t for t in first["tasks"] if t["stage"] == "train")
-    blob = np.asarray(zarr.open_group(str(store / "train" / task["key"]), mode="r")["checkpoint"][...]).tobytes()
-    state = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
-    assert state and all(isinstance(v, torch.Tensor) for v in state.values())
+    group = zarr.open_group(str(store / "train" / task["key"]), mode="r")
+    assert group.attrs["checkpoint_format"] == "safetensors"
+    blob = np.asarray(group["checkpoint"][...]).tobytes()
+    state = load(blob)  # any safetensors reader: no torch, no pickle
+    assert state and all(isinstance(v, np.ndarray) for v in state.values())
     calls = []
-    real = torch.load
-
-    def spy(*args, **kwargs):
-        calls.append(kwargs.get("weights_only"))
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(torch, "load", spy)
-    train_module.load_state_dict_bytes(blob)
-    assert calls == [True]
+    monkeypatch.setattr(torch, "load", lambda *a, **k: calls.append(k) or pytest.fail("torch.load was called"))
+    loaded = train_module.load_state_dict_bytes(blob)
+    assert calls == [] and loaded.keys() == state.keys()
 
 
 class _Payload:

@@ -264,3 +264,31 @@ def test_corrupt_input_is_refused_without_verify(tmp_path, reference):
     assert f"encode/{hit['encode']}: array 'x'" in proc.stderr  # "does not match its checksum" or "unreadable"
     assert snapshot(store) == before, "the store changed"
     assert not (tmp_path / "run" / "manifest.json").exists()
+
+
+def test_training_killed_mid_fit_resumes_from_its_checkpoint(tmp_path):
+    """Killed after an epoch's checkpoint, the next run trains only the epochs left, to the same bytes."""
+    epochs = ["train.max_epochs=6"]
+    ok(run(tmp_path / "straight", tmp_path / "reference", *epochs))
+    expected = snapshot(tmp_path / "reference")
+    store = tmp_path / "store"
+    proc = subprocess.Popen(command(tmp_path / "killed", store, *epochs), cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + TIMEOUT
+        while not list(store.glob(".work/train/*/last.ckpt")):
+            assert proc.poll() is None, "the run ended before training wrote a checkpoint"
+            assert time.monotonic() < deadline, "no training checkpoint appeared"
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not list(store.glob("train/*/zarr.json")), "the kill landed after training had finished"
+    resumed = ok(run(tmp_path / "resumed", store, *epochs))
+    assert "resuming training from" in resumed.stdout
+    log = (tmp_path / "resumed" / "__main__.log").read_text()
+    assert "train epoch 1/6" not in log and "train epoch 6/6" in log  # the first epoch was not trained again
+    assert_same_store(store, expected)
+    assert not list(store.glob(".work/train/*")), "the work folder outlived its artifact"

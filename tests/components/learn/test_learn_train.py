@@ -217,3 +217,45 @@ def test_devices_parse_and_name_the_bad_one():
     else:
         with pytest.raises(ValueError, match="CUDA device"):
             check_device(f"cuda:{torch.cuda.device_count()}")
+
+
+def test_a_resumed_fit_gives_the_weights_of_one_never_stopped(scenes, val_scenes, tmp_path):
+    straight = train_fcn(*scenes, small_params(max_epochs=3), tmp_path / "straight", val=val_scenes)
+    resume = tmp_path / "resume"
+    resume.mkdir()
+    # a run stopped after its second epoch leaves its checkpoint; the next run with the same inputs goes on
+    train_fcn(*scenes, small_params(max_epochs=2), tmp_path / "stopped", val=val_scenes, resume_dir=resume)
+    assert (resume / "last.ckpt").is_file() and not (resume / "last.ckpt.tmp").exists()
+    resumed = train_fcn(*scenes, small_params(max_epochs=3), tmp_path / "resumed", val=val_scenes, resume_dir=resume)
+    assert state_dict_to_bytes(resumed.state_dict) == state_dict_to_bytes(straight.state_dict)
+    assert resumed.history == straight.history and [h["epoch"] for h in resumed.history] == [0, 1, 2]
+    # a checkpoint cut off by a kill is dropped: training starts over, to the same weights
+    (resume / "last.ckpt").write_bytes(b"PK\x03\x04 cut off")
+    again = train_fcn(*scenes, small_params(max_epochs=3), tmp_path / "again", val=val_scenes, resume_dir=resume)
+    assert state_dict_to_bytes(again.state_dict) == state_dict_to_bytes(straight.state_dict)
+
+
+def test_epoch_orders_differ_and_depend_on_seed_and_epoch_only():
+    from components.learn.module import EpochShuffle
+
+    a, b = EpochShuffle(20, seed=3), EpochShuffle(20, seed=3)
+    orders = []
+    for epoch in range(3):
+        a.set_epoch(epoch)
+        orders.append(list(a))
+    assert len({tuple(o) for o in orders}) == 3 and all(sorted(o) == list(range(20)) for o in orders)
+    b.set_epoch(2)
+    assert list(b) == orders[2]
+    c = EpochShuffle(20, seed=4)
+    c.set_epoch(2)
+    assert list(c) != orders[2]
+
+
+def test_lightning_sets_the_epoch_of_the_shuffle(scenes, tmp_path, monkeypatch):
+    from components.learn import module
+
+    seen = []
+    real = module.EpochShuffle.set_epoch
+    monkeypatch.setattr(module.EpochShuffle, "set_epoch", lambda self, e: seen.append(e) or real(self, e))
+    train_fcn(*scenes, small_params(max_epochs=3), tmp_path)
+    assert sorted(set(seen)) == [0, 1, 2]
