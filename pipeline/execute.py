@@ -138,6 +138,7 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
         if timings:  # keep the artifact a function of its key alone: timings go to the manifest
             output = type(output)(output.arrays, {k: v for k, v in output.attrs.items() if k not in timings})
             record["timings"] = timings
+        output = type(output)(output.arrays, output.attrs, {**stage.dimension_names(output.arrays), **output.dims})
         attrs = {"stage": task.stage, "key": task.key, "version": stage.version, "params": task.params,
                  "inputs": {name: key for name, (_, key) in task.inputs.items()}}
         if task.split is not None:

@@ -14,6 +14,8 @@ class StageOutput:
 
     arrays: dict[str, np.ndarray]
     attrs: dict[str, Any] = field(default_factory=dict)
+    # dimension names by array path (xarray reads them); arrays without get "<leaf>_dim<i>"
+    dims: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
 class ArtifactView(Mapping):
@@ -56,6 +58,21 @@ class Stage:
     roles: tuple[str, ...] | None = None
     # gets RunContext.work_dir: a folder kept for the task's key until its artifact is written
     resumable: bool = False
+    # dimension names: (fnmatch pattern of an array path, names), the first match wins
+    dims: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def dimension_names(self, arrays) -> dict[str, tuple[str, ...]]:
+        """The declared dimension names of each array whose rank they fit."""
+        from fnmatch import fnmatchcase
+
+        out = {}
+        for name, array in arrays.items():
+            for pattern, names in self.dims:
+                if fnmatchcase(name, pattern):
+                    if len(names) == np.ndim(array):
+                        out[name] = tuple(names)
+                    break
+        return out
 
     def active_inputs(self, params: dict) -> tuple[str, ...]:
         """The inputs of a task with these params: the declared ones, then the optional ones that apply."""
@@ -79,7 +96,8 @@ STAGES: dict[str, Stage] = {}
 
 def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True,
              optional_inputs: dict[str, Callable[[dict], bool]] | None = None, imports: tuple[str, ...] = (),
-             roles: tuple[str, ...] | None = None, resumable: bool = False):
+             roles: tuple[str, ...] | None = None, resumable: bool = False,
+             dims: dict[str, tuple[str, ...]] | None = None):
     """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
 
     Per-scene stages name other per-scene stages as inputs. Aggregate stages (per_scene=False) name
@@ -90,7 +108,8 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
     function imports lazily, preloaded by every worker before its first task (see `preload`). `roles`
     (per-scene stages): the scene roles the stage runs for; None runs it for every scene. `resumable`: the
     task gets a work folder (RunContext.work_dir) that survives a killed run and goes once its artifact
-    is written."""
+    is written. `dims`: {array path pattern (fnmatch): dimension names}, stored with the arrays so that
+    xarray opens the artifact (arrays matching no pattern get generic names)."""
 
     def wrap(fn):
         if name in STAGES:
@@ -99,7 +118,8 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
             raise ValueError(f"stage {name!r}: optional inputs and roles are for per-scene stages")
         STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene,
                              tuple((optional_inputs or {}).items()), tuple(imports),
-                             None if roles is None else tuple(roles), bool(resumable))
+                             None if roles is None else tuple(roles), bool(resumable),
+                             tuple((pattern, tuple(names)) for pattern, names in (dims or {}).items()))
         return fn
 
     return wrap

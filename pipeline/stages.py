@@ -48,6 +48,10 @@ def scene_camera(scene: ArtifactView):
     return Camera.from_dict(scene.attrs["camera"])
 
 
+PROPOSAL = ("proposal",)  # one entry per grasp proposal of the scene, in the grasps artifact's order
+PIXELS = ("v", "u")  # image rows, columns
+
+
 def robot_model(scene: ArtifactView, device: str = "cpu"):
     """The scene's robot, built once per thread (URDF parse and kinematic chain: ~0.1 s, paid by ik,
     prune and plan_check of every scene otherwise). Per thread, not per process: the model carries
@@ -108,7 +112,8 @@ _LABEL_IMPORTS = ("torch", "trimesh", "fcl", "scipy.spatial", "pytorch_kinematic
 
 
 @register("scene", "2", reads=("environment", "corpus", "robot", "camera", "scene.n_objects", "seed"),
-          imports=("trimesh", "fcl", "components.corpus", "components.world"))
+          imports=("trimesh", "fcl", "components.corpus", "components.world"),
+          dims={"object_poses": ("object", "row", "col"), "*vertices": ("vertex", "xyz"), "*faces": ("face", "corner")})
 def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.corpus import Corpus
     from components.robot.model import RobotSpec
@@ -144,7 +149,9 @@ def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, attrs)
 
 
-@register("grasps", "1", reads=("grasps",), inputs=("scene",), imports=("components.grasps",))
+@register("grasps", "1", reads=("grasps",), inputs=("scene",), imports=("components.grasps",),
+          dims={"uv": ("proposal", "uv_axis"), "point": ("proposal", "xyz"), "normal": ("proposal", "xyz"),
+                "pose": ("proposal", "row", "col"), "*": PROPOSAL})
 def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.grasps import GraspParams, propose_grasps
 
@@ -159,7 +166,8 @@ def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"n_proposals": int(proposals.uv.shape[0])})
 
 
-@register("ik", "2", reads=("ik",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS)
+@register("ik", "2", reads=("ik",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS,
+          dims={"q": ("proposal", "joint"), "*": PROPOSAL})
 def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.robot.ik import IKParams, solve_ik
 
@@ -174,7 +182,8 @@ def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                         "rotation_tolerance": ik_params.rotation_tolerance})
 
 
-@register("prune", "2", reads=("collision",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS)
+@register("prune", "2", reads=("collision",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS,
+          dims={"*": PROPOSAL})
 def prune_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.planning import prune_gripper
 
@@ -232,7 +241,8 @@ def _checker_labels(name: str, planner: dict, checker, q_start, ik_q, ik_ok, pru
 
 @register("plan_check", "2", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
           optional_inputs={"prune": lambda p: not _planner_reads_depth(p), "render": _planner_reads_depth},
-          imports=_LABEL_IMPORTS)
+          imports=_LABEL_IMPORTS,
+          dims={"q": ("proposal", "joint"), "*": PROPOSAL})
 def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The label, by the planner `planner.name` names (components/planning); depth_snap has the render
     as an input instead of prune and reads only its depth, the scene's camera and robot, and ik."""
@@ -272,7 +282,8 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
 
 
 @register("reference", "1", reads=("planner", "ik"), inputs=("scene", "grasps", "ik"),
-          roles=("val", "test"), imports=_LABEL_IMPORTS)
+          roles=("val", "test"), imports=_LABEL_IMPORTS,
+          dims={"*": PROPOSAL})
 def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """Reference labels: each proposal labelled again by the same planner and IK solutions with its own
     object alone in the environment's nominal setting (no other object, no distractor). A proposal whose
@@ -315,7 +326,8 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
 
 
 @register("render", "2", reads=("render", "noise"), inputs=("scene",),
-          imports=("pybullet", "components.render.depth", "components.render.noise"))
+          imports=("pybullet", "components.render.depth", "components.render.noise"),
+          dims={"*": PIXELS})
 def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.render.depth import render_depth
     from components.render.noise import apply_noise, resolve_noise
@@ -332,7 +344,8 @@ def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"noise": noise, "backend": r["backend"]})
 
 
-@register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"), imports=("components.learn.encode",))
+@register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"), imports=("components.learn.encode",),
+          dims={"x": ("channel", *PIXELS), "*": PIXELS})
 def encode_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.learn.encode import encode_scene
 
@@ -376,7 +389,8 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
 
 
 @register("train", "3", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
-          per_scene=False, resumable=True)
+          per_scene=False, resumable=True,
+          dims={"checkpoint": ("byte",), "history/*": ("epoch",)})
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The validation scenes are scored after every epoch (logged, and kept in `history/val_*`); they do
     not change the weights: validation draws no randomness, so the weights are those trained without it.
@@ -434,7 +448,8 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
 
 @register("evaluate", "4", reads=("evaluate",),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
-          per_scene=False)
+          per_scene=False,
+          dims={"p": ("scene", *PIXELS), "proposals/*": PROPOSAL})
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.breakdown import proposal_breakdown
     from components.evaluate.metrics import binary_metrics

@@ -16,6 +16,7 @@ import shutil
 import tempfile
 import time
 import uuid
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,8 @@ STORE_FORMAT = 1  # bump when the on-disk layout of artifacts changes incompatib
 MARKER = ".reachfcn-store.json"  # {"store_format": N} at the store root (dot-named: not an artifact)
 TMP_PREFIX = ".tmp-"  # work in progress, beside the final artifact
 WORK_DIR = ".work"  # resumable work of tasks whose artifact is not written yet (pipeline.store.Store.work_dir)
+# zarr warns on every consolidation (from its event-loop thread, so a local catch_warnings misses it)
+warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part", module="zarr")
 CORRUPT_PREFIX = ".corrupt-"  # an artifact that failed verification, moved aside (kept for inspection)
 
 
@@ -64,8 +67,11 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
         for folder in folders:
             parent = parent.require_group(folder)
         chunks = tuple(max(1, s) for s in array.shape) if array.ndim else ()
+        dims = tuple(output.dims.get(name) or (f"{leaf}_dim{i}" for i in range(array.ndim)))
+        if len(dims) != array.ndim:
+            raise ValueError(f"array {name!r} has {array.ndim} dimensions but {len(dims)} names {dims}")
         parent.create_array(leaf, shape=array.shape, dtype=array.dtype, chunks=chunks or None,
-                            fill_value=None)[...] = array
+                            fill_value=None, dimension_names=dims)[...] = array
         checksums[name] = array_checksum(array)
     all_attrs = dict(attrs)
     all_attrs.update(output.attrs)
@@ -73,6 +79,9 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
     all_attrs["checksums"] = checksums
     # Attributes are plain JSON: round-trip now so a non-serialisable value fails before the rename.
     group.attrs.update(json.loads(json.dumps(all_attrs, allow_nan=False)))
+    # Every array's metadata in the group's zarr.json too: one read opens an artifact on an object store
+    # (xarray.open_zarr, zarr.open_group). Zarr 3 warns that consolidation is not in its spec yet.
+    zarr.consolidate_metadata(path, zarr_format=3)
 
 
 class Store:

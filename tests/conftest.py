@@ -20,3 +20,31 @@ def compose_config(overrides: list[str], store_root: str = "/tmp/reachfcn-unused
 @pytest.fixture
 def smoke_config(tmp_path):
     return compose_config(["+experiment=smoke"], store_root=str(tmp_path / "store"))
+
+
+def manifest_schema_errors(path: Path) -> list[str]:
+    """What is wrong with a manifest.json against docs/manifest.schema.json ([] when it validates)."""
+    import json
+
+    import jsonschema
+
+    schema = json.loads((ROOT / "docs" / "manifest.schema.json").read_text())
+    validator = jsonschema.Draft202012Validator(schema)
+    return [f"{path}: {'/'.join(map(str, e.absolute_path))}: {e.message}"
+            for e in validator.iter_errors(json.loads(Path(path).read_text()))]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Every manifest.json that the tests' runs wrote validates against the documented schema."""
+    factory = getattr(session.config, "_tmp_path_factory", None)
+    if factory is None:
+        return
+    try:
+        base = factory.getbasetemp()
+    except Exception:
+        return
+    errors = [e for path in sorted(Path(base).rglob("manifest.json")) for e in manifest_schema_errors(path)]
+    if errors:
+        print("\nmanifest.json files that do not validate against docs/manifest.schema.json:\n  "
+              + "\n  ".join(errors[:20]))
+        session.exitstatus = 1

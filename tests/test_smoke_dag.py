@@ -192,3 +192,26 @@ def test_report_is_generated_from_the_manifest(smoke, tmp_path):
     missing = subprocess.run([sys.executable, "-m", "pipeline.report", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "neither a manifest.json nor a folder" in missing.stderr
+
+
+def test_artifacts_open_in_xarray_and_the_manifest_validates(smoke):
+    import json
+
+    import xarray as xr
+
+    from tests.conftest import manifest_schema_errors
+
+    base, store, manifest = smoke
+    assert manifest_schema_errors(base / "run1" / "manifest.json") == []
+    broken = json.loads((base / "run1" / "manifest.json").read_text())
+    broken["tasks"][0]["status"] = "maybe"
+    (base / "broken.json").write_text(json.dumps(broken))
+    assert any("maybe" in e for e in manifest_schema_errors(base / "broken.json"))
+    for task in manifest["tasks"]:
+        tree = xr.open_datatree(task["path"], engine="zarr")  # every array has dimension names
+        assert tree.attrs["key"] == task["key"]
+    [grasps] = cc.artifacts(manifest, "grasps")[:1]
+    ds = xr.open_zarr(grasps["path"])
+    assert ds["pose"].dims == ("proposal", "row", "col") and ds["theta"].dims == ("proposal",)
+    [encode] = cc.artifacts(manifest, "encode")[:1]
+    assert xr.open_zarr(encode["path"])["x"].dims == ("channel", "v", "u")

@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,7 +81,7 @@ def _files(root) -> dict[str, bytes]:
         for name in names:
             if not name.startswith("."):
                 path = os.path.join(folder, name)
-                out[os.path.relpath(path, root)] = open(path, "rb").read()
+                out[os.path.relpath(path, root)] = Path(path).read_bytes()
     return out
 
 
