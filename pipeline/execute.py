@@ -262,8 +262,8 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
     stage_names = tuple(dict.fromkeys(t.stage for t in tasks))
     if kind == "distributed":
         with open_cluster(executor) as client:
-            timings["preload_seconds"] = max(client.run(_preload, stage_names).values(), default=0.0)
-            return run_on_client(client, graph, progress)
+            timings["preload_seconds"] = preload_workers(client, stage_names)
+            return run_on_client(client, graph, progress, retries=int(executor.get("retries") or 0))
     graph = dict(graph)
     workers = int(executor.get("n_workers") or 1)
     if kind in ("sync", "threads"):  # process workers preload in their initializer
@@ -313,13 +313,15 @@ def open_cluster(executor: dict):
                 raise ExecutorError(f"executor.address={address!r}: cannot reach the scheduler: {err}") from err
         else:
             dashboard = executor.get("dashboard_address")
-            cluster = LocalCluster(n_workers=int(executor.get("n_workers") or 1),
-                                   threads_per_worker=int(executor.get("threads_per_worker") or 1),
-                                   processes=True, host=executor.get("host") or "127.0.0.1",
-                                   dashboard_address=dashboard if dashboard is not None else ":0",
-                                   memory_limit=executor.get("memory_limit", "auto"),
-                                   resources=executor.get("worker_resources") or None,
-                                   silence_logs=logging.WARNING)
+            # the scheduler runs in this process: how often a task is rescheduled after its worker died
+            with dask.config.set({"distributed.scheduler.allowed-failures": int(executor.get("allowed_failures", 3))}):
+                cluster = LocalCluster(n_workers=int(executor.get("n_workers") or 1),
+                                       threads_per_worker=int(executor.get("threads_per_worker") or 1),
+                                       processes=True, host=executor.get("host") or "127.0.0.1",
+                                       dashboard_address=dashboard if dashboard is not None else ":0",
+                                       memory_limit=executor.get("memory_limit", "auto"),
+                                       resources=executor.get("worker_resources") or None,
+                                       silence_logs=logging.WARNING)
             client = Client(cluster, timeout=timeout)
     except ExecutorError:
         raise
@@ -395,11 +397,22 @@ def _accepts_n_workers(client) -> bool:
     return "n_workers" in inspect.signature(client.scheduler_info).parameters
 
 
-def run_on_client(client, graph, progress: StageProgress | None = None) -> list[dict]:
+def preload_workers(client, stage_names: tuple[str, ...]) -> float:
+    """Register the preload plugin (it runs on the workers connected now and on every later one); returns
+    the slowest worker's import seconds."""
+    from pipeline.worker_plugin import PRELOAD_PLUGIN, PreloadPlugin, preload_seconds
+
+    client.register_plugin(PreloadPlugin(stage_names), name=PRELOAD_PLUGIN)
+    return max(client.run(preload_seconds).values(), default=0.0)
+
+
+def run_on_client(client, graph, progress: StageProgress | None = None, retries: int = 0) -> list[dict]:
+    """Run the graph; `retries`: how often a task that raised is run again (a task whose worker died is
+    rescheduled by the scheduler itself, up to distributed.scheduler.allowed-failures times)."""
     from distributed import KilledWorker, as_completed
 
     task_keys = [k for k in dict(graph) if k not in ("collect", "labels-done")] if progress is not None else []
-    futures = client.get(graph, [*task_keys, "collect"], sync=False)
+    futures = client.get(graph, [*task_keys, "collect"], sync=False, retries=retries or None)
     try:
         if progress is not None:
             stage_of = {k: k.split("-", 1)[0] for k in task_keys}  # task ids are "<stage>-<key>"

@@ -137,6 +137,9 @@ def _validate_executor(config: dict) -> None:
     for name in ("task_threads", "train_threads"):
         if executor.get(name) is not None:
             _positive_int(config, f"executor.{name}")
+    for name in ("retries", "allowed_failures"):
+        if executor.get(name) is not None:
+            _positive_int(config, f"executor.{name}", allow_zero=True)
     address = executor.get("address")
     if address is not None and not (isinstance(address, str) and "://" in address and address.split("://", 1)[1]):
         raise ConfigError(f"executor.address={address!r}: must be a scheduler address such as tcp://host:8786, "

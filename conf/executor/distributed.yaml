@@ -15,3 +15,5 @@ task_threads: null  # torch threads of a label task; null: LocalCluster cores //
 #                    an existing cluster: the worker's cores // its threads
 train_threads: null  # torch threads of train / evaluate; null: the (worker's) cores
 connect_timeout_s: 30
+retries: 1  # a task that raised runs again this often (object-store hiccups); labels are deterministic
+allowed_failures: 3  # LocalCluster only: a task whose worker died is rescheduled this often (then KilledWorker)

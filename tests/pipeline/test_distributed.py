@@ -122,3 +122,22 @@ def test_unreachable_scheduler_is_named(tmp_path):
     assert "executor.address='tcp://127.0.0.1:9': cannot reach the scheduler" in proc.stderr
     assert not (tmp_path / "run" / "manifest.json").exists()
     assert n_artifacts(tmp_path / "store") == 0
+
+
+def test_a_restarted_worker_gets_the_preload_plugin():
+    """The stages' imports run on every worker through a plugin: also on one restarted after the start."""
+    from distributed import Client, LocalCluster
+
+    from pipeline.execute import preload_workers
+    from pipeline.worker_plugin import preload_seconds
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        assert set(client.run(preload_seconds).values()) == {0.0}
+        assert preload_workers(client, ("encode",)) > 0.0
+        [before] = client.scheduler_info()["workers"]
+        client.restart_workers([before])
+        client.wait_for_workers(1)
+        [after] = client.scheduler_info()["workers"]
+        assert after != before  # a new worker process
+        assert all(s > 0.0 for s in client.run(preload_seconds).values())  # it imported on joining

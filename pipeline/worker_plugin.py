@@ -1,0 +1,31 @@
+"""The dask worker plugin of executor=distributed (imported only there: it needs distributed)."""
+from __future__ import annotations
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+PRELOAD_PLUGIN = "reachfcn-preload"
+
+
+def _preload(stage_names: tuple[str, ...]) -> float:
+    import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
+    from pipeline.stage import preload
+
+    return preload(stage_names)
+
+
+class PreloadPlugin(WorkerPlugin):
+    """Every worker imports the stages' modules when it joins: those connected at the start, one the nanny
+    restarts after a crash, and one that joins later (the scheduler keeps the plugin and hands it on)."""
+
+    name = PRELOAD_PLUGIN
+
+    def __init__(self, stage_names: tuple[str, ...]):
+        self.stage_names = tuple(stage_names)
+
+    def setup(self, worker) -> None:
+        worker.reachfcn_preload_seconds = _preload(self.stage_names)
+
+
+def preload_seconds(dask_worker) -> float:
+    """client.run target: this worker's import seconds (0 before the plugin ran)."""
+    return float(getattr(dask_worker, "reachfcn_preload_seconds", 0.0))
