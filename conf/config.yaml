@@ -62,6 +62,9 @@ evaluate:
   min_predicted: 50  # a calibrated threshold predicts at least this many validation proposals reachable
   confidence_z: 1.645  # ... and the one-sided 95% Wilson lower bound of its validation safety reaches the target
 
+# a multirun's rows: sequential (each its own graph, one after another) | shared (one graph over one store
+# and executor at the sweep's end: artifacts the rows share computed once, their label tasks side by side)
+sweep_rows: sequential
 progress: true  # log lines: per-stage counts done/total and an ETA, every 2 s on a terminal, 10 s into a log file
 
 hydra:

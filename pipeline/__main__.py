@@ -7,6 +7,7 @@ import os
 import sys
 import time
 import traceback
+from dataclasses import dataclass
 from pathlib import Path
 
 import hydra
@@ -21,8 +22,18 @@ from pipeline.validate import ConfigError, validate_config, validate_robot
 log = logging.getLogger("pipeline")
 
 
-def run(config: dict, run_dir: Path) -> dict:
-    """Validate, build the graph, execute, write the manifest; returns the manifest."""
+@dataclass
+class PreparedRun:
+    """A validated run, ready to execute: its tasks, its store and how to run them."""
+    config: dict
+    run_dir: Path
+    store: Store
+    tasks: list
+    runtime: Runtime
+
+
+def prepare(config: dict, run_dir: Path) -> PreparedRun:
+    """Validate (before the store is touched) and build the run's tasks."""
     import pipeline.stages  # noqa: F401  (registers the stages)
 
     validate_config(config, robot=False)
@@ -38,16 +49,28 @@ def run(config: dict, run_dir: Path) -> dict:
                       verify=bool(store_cfg.get("verify", True)), audit=bool(store_cfg.get("audit", False)),
                       aggregate_device=executor.get("train_device"),
                       **thread_counts(executor))
+    return PreparedRun(config, run_dir, store, tasks, runtime)
+
+
+def run(config: dict, run_dir: Path) -> dict:
+    """Validate, build the graph, execute, write the manifest; returns the manifest."""
+    prepared = prepare(config, run_dir)
     started = time.perf_counter()
     timings: dict = {}
-    records = run_tasks(tasks, runtime, executor, progress=bool(config.get("progress", True)), timings=timings)
+    records = run_tasks(prepared.tasks, prepared.runtime, config["executor"],
+                        progress=bool(config.get("progress", True)), timings=timings)
+    return finish(prepared, records, timings, time.perf_counter() - started)
+
+
+def finish(prepared: PreparedRun, records: list[dict], timings: dict, seconds: float) -> dict:
+    """Write the run's manifest (atomically) and log its summary; returns the manifest."""
+    config, store, run_dir = prepared.config, prepared.store, prepared.run_dir
     metrics = None
     for record in records:
         if record["stage"] == "evaluate":
             metrics = store.open("evaluate", record["key"], check=False).attrs["metrics"]
     manifest = {"store": str(store.root), "name": config.get("name"), "config": config, "tasks": records,
-                "metrics": metrics, **timings,
-                "seconds": time.perf_counter() - started}
+                "metrics": metrics, **timings, "seconds": seconds}
     run_dir.mkdir(parents=True, exist_ok=True)
     tmp = run_dir / ".manifest.json.tmp"
     tmp.write_text(json.dumps(manifest, indent=1, allow_nan=False))
@@ -58,8 +81,8 @@ def run(config: dict, run_dir: Path) -> dict:
         tell(logging.WARNING, f"warning: {line}")
     if metrics is not None:
         log.info(f"[{config.get('name')}] accuracy {_fmt(metrics['accuracy'])}  safety "
-              f"{_fmt(metrics['safety'])}  recall {_fmt(metrics.get('recall'))}  "
-              f"proposals {metrics['n_proposals']}  ({manifest['seconds']:.1f} s)")
+                 f"{_fmt(metrics['safety'])}  recall {_fmt(metrics.get('recall'))}  "
+                 f"proposals {metrics['n_proposals']}  ({manifest['seconds']:.1f} s)")
     return manifest
 
 
@@ -122,6 +145,12 @@ def main(cfg: DictConfig) -> None:
     try:
         # Plain data before anything reaches a task: resolvers such as ${hydra:...} do not work in workers.
         config = OmegaConf.to_container(cfg, resolve=True)
+        if in_sweep and config.get("sweep_rows") == "shared":
+            from pipeline.shared_rows import defer
+
+            # validated and planned now; computed at the sweep's end, all rows in one graph
+            defer(prepare(config, run_dir), int(hydra_cfg.job.num), list(hydra_cfg.overrides.task), started)
+            return
         run(config, run_dir)
     except Exception as err:
         expected = isinstance(err, EXPECTED_ERRORS)
@@ -135,12 +164,13 @@ def main(cfg: DictConfig) -> None:
         # (pipeline.sweep.SweepSummary, which exits non-zero). Hydra's runner does not catch SystemExit.
         detail = str(err) if expected else traceback.format_exc()
         tell(logging.ERROR, f"error: row {hydra_cfg.job.num} ({' '.join(hydra_cfg.overrides.task)}): {detail}")
-        write_row_status(run_dir, hydra_cfg, "failed", time.perf_counter() - started,
-                         error=f"{type(err).__name__}: {err}", exit_status=status,
+        write_row_status(run_dir, int(hydra_cfg.job.num), list(hydra_cfg.overrides.task), "failed",
+                         time.perf_counter() - started, error=f"{type(err).__name__}: {err}", exit_status=status,
                          traceback=None if expected else detail, config=_plain(cfg))
         return
     if in_sweep:
-        write_row_status(run_dir, hydra_cfg, "ok", time.perf_counter() - started)
+        write_row_status(run_dir, int(hydra_cfg.job.num), list(hydra_cfg.overrides.task), "ok",
+                         time.perf_counter() - started)
 
 
 def _plain(cfg: DictConfig):
@@ -150,9 +180,9 @@ def _plain(cfg: DictConfig):
         return OmegaConf.to_container(cfg, resolve=False)
 
 
-def write_row_status(run_dir: Path, hydra_cfg, status: str, seconds: float, **fields) -> None:
+def write_row_status(run_dir: Path, num: int, overrides: list[str], status: str, seconds: float, **fields) -> None:
     """`row.json` in a sweep row's folder: what the sweep summary reads (written atomically)."""
-    row = {"num": int(hydra_cfg.job.num), "overrides": list(hydra_cfg.overrides.task), "status": status,
+    row = {"num": num, "overrides": overrides, "status": status,
            "run_dir": str(run_dir), "seconds": seconds, **{k: v for k, v in fields.items() if v is not None}}
     run_dir.mkdir(parents=True, exist_ok=True)
     tmp = run_dir / ".row.json.tmp"

@@ -188,20 +188,24 @@ def build_graph(tasks: list[Task], runtime: Runtime, executor: dict):
     every per-scene task ("labels-done"): train takes all the cores for its torch threads, and a labelling
     task still running beside it (a val or test scene) oversubscribes them. OpenMP threads that spin at
     their barriers while a core is taken made a training step 2-3x slower (benchmarks/bench_train_step.py,
-    docs/benchmarks.md), which costs far more than the overlap gains."""
+    docs/benchmarks.md), which costs far more than the overlap gains. For the same reason the aggregates
+    run one after another there (in list order), as when several sweep rows share one graph."""
     from dask.highlevelgraph import HighLevelGraph, MaterializedLayer
 
     per_scene, aggregate = {}, {}
     ids = {task.id for task in tasks}
     barrier = ("labels-done",) if not executor.get("address") and any(STAGES[t.stage].per_scene for t in tasks) \
         else ()
+    previous_aggregate: tuple = ()
     for task in tasks:
         # an input outside the list is settled already (cached): nothing to wait for
         deps = [f"{stage}-{key}" for stage, key in task.inputs.values() if f"{stage}-{key}" in ids]
         if STAGES[task.stage].per_scene:
             per_scene[task.id] = (run_task, task, runtime, *deps)
         else:
-            aggregate[task.id] = (run_task, task, runtime, *deps, *barrier)
+            aggregate[task.id] = (run_task, task, runtime, *deps, *barrier, *previous_aggregate)
+            if barrier:  # on one machine the aggregates (of several sweep rows) run one at a time: each
+                previous_aggregate = (task.id,)  # takes every core
     if barrier:
         per_scene["labels-done"] = (_labels_done, *per_scene)
     resources = executor.get("train_resources") or None

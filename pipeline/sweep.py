@@ -46,6 +46,9 @@ class SweepSummary(Callback):
         self.n_launched += 1
 
     def on_multirun_end(self, config, **kwargs) -> None:
+        from pipeline.shared_rows import run_deferred
+
+        run_deferred()  # sweep_rows=shared: the rows' one graph runs now
         sweep_dir = Path(config.hydra.sweep.dir)
         rows = [r for r in read_rows(sweep_dir)  # not a row of an earlier sweep into the same folder
                 if r["num"] is None or not self.n_launched or r["num"] < self.n_launched]

@@ -45,6 +45,8 @@ def validate_config(config: dict, robot: bool = True) -> None:
     proposals = select(config, "grasps.max_proposals")
     if proposals is not None:
         _positive_int(config, "grasps.max_proposals")
+    if config.get("sweep_rows", "sequential") not in ("sequential", "shared"):
+        raise ConfigError(f"sweep_rows={config.get('sweep_rows')!r}: must be 'sequential' or 'shared'")
     remote = select(config, "executor").get("name") == "distributed" and select(config, "executor").get("address")
     _check_device("device", select(config, "device"), local=not remote)  # on a cluster the workers hold the GPUs
     if select(config, "model.width") <= 0:
