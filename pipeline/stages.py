@@ -227,14 +227,22 @@ def _checker_labels(name: str, planner: dict, checker, q_start, ik_q, ik_ok, pru
     planner = {k: v for k, v in planner.items() if k != "k"}
     if name == "snap":
         snap = SnapParams.from_dict(planner)
-        return snap_plan_check(checker, q_start, ik_q, ik_ok, pruned, snap), {"max_joint_step": float(snap.max_joint_step)}
+        result = snap_plan_check(checker, q_start, ik_q, ik_ok, pruned, snap)
+        attrs = {"max_joint_step": float(snap.max_joint_step), "continuous": bool(snap.continuous)}
+        if result.continuous_stats is not None:
+            attrs["continuous_stats"] = {**result.continuous_stats,
+                                         "codes": {str(c): int((result.continuous == c).sum()) for c in range(4)}}
+        return result, attrs
     q_cands, ok_cands = candidates
     if name == "ik_any_free":
         planner.pop("max_joint_step", None)  # no path: the goal configuration alone
         if planner:
             raise ValueError(f"ik_any_free params: unknown keys {sorted(planner)}")
         return ik_any_free_plan_check(checker, q_cands, ok_cands, pruned), {"waypoints": 1}
-    snap = SnapParams.from_dict(planner)
+    if any(k.startswith("continuous") for k in planner):
+        raise ValueError(f"planner.{next(k for k in planner if k.startswith('continuous'))}: the continuous-time "
+                         "proof is the snap planner's; snap_multi checks its paths at the waypoints")
+    snap = SnapParams.from_dict({**planner, "continuous": False})
     return (snap_multi_plan_check(checker, q_start, q_cands, ok_cands, pruned, snap),
             {"max_joint_step": float(snap.max_joint_step)})
 
@@ -276,6 +284,8 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
                  label_noise_space="tcp_position",
                  reason_counts={str(r): int((result.reason == r).sum()) for r in range(4)},
                  label_seconds=float(result.seconds))
+    if result.continuous is not None:  # 0 no free path at the waypoints, 1 proven between them, 2 touching, 3 unproven
+        arrays["continuous"] = result.continuous.astype(np.uint8)
     arrays.update(reachable=result.reachable.astype(bool), reason=result.reason.astype(np.uint8),
                   first_collision=result.first_collision.astype(np.int32), n_waypoints=result.n_waypoints.astype(np.int32))
     return StageOutput(arrays, attrs)
@@ -297,7 +307,8 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
 
     name, planner = _check_planner(params["planner"])
     if name == "depth_snap":
-        name, planner = "snap", {"max_joint_step": planner["max_joint_step"]}
+        # its labels are not proven between waypoints (it plans on the depth image): neither are these
+        name, planner = "snap", {"max_joint_step": planner["max_joint_step"], "continuous": False}
     scene, grasps, ik = inputs["scene"], inputs["grasps"], inputs["ik"]
     geometry = scene_geometry(scene)
     model = robot_model(scene, ctx.device)

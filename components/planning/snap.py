@@ -23,12 +23,19 @@ NO_IK, GRIPPER_IN_COLLISION, PATH_IN_COLLISION, REACHABLE = 1, 2, 3, 0
 class SnapParams:
     max_joint_step: float = 0.05  # radians between consecutive waypoints, per joint
     chunk_waypoints: int = 65536  # waypoints expanded at once (bounds memory)
+    # "reachable" proven between the waypoints too (components/collision/continuous.py); a path that cannot be
+    # proven within continuous_max_depth bisections of a waypoint step is labelled a path collision
+    continuous: bool = True
+    continuous_sphere_depth: int = 0
+    continuous_max_depth: int = 8
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "SnapParams":
         params = params_from_dict(cls, values, "snap params", ignore=())
         if not params.max_joint_step > 0 or params.chunk_waypoints < 1:
             raise ValueError(f"snap params: max_joint_step must be > 0 and chunk_waypoints >= 1, got {params}")
+        if not 0 <= params.continuous_sphere_depth <= params.continuous_max_depth:
+            raise ValueError(f"snap params: need 0 <= continuous_sphere_depth <= continuous_max_depth, got {params}")
         return params
 
     def to_dict(self) -> dict:
@@ -45,6 +52,10 @@ class PlanCheckResult:
     n_path_checked: int = 0
     solution: np.ndarray | None = None  # [m] int16, multi-solution planners: the candidate used
     q: np.ndarray | None = None  # [m, dof] float32, multi-solution planners: its configuration
+    # snap with continuous: per grasp 0 (no free path at the waypoints), 1 proven free between them too,
+    # 2 touching between two waypoints, 3 not proven (2 and 3 are labelled path collisions)
+    continuous: np.ndarray | None = None
+    continuous_stats: dict | None = None
 
     @property
     def grasps_per_second(self) -> float:
@@ -84,6 +95,14 @@ def snap_plan_check(checker: RobotCollisionChecker, q_start, q, ik_ok, gripper_i
     first_collision = np.full(m, -1, dtype=np.int32)
     n_waypoints = np.zeros(m, dtype=np.int32)
     todo = np.nonzero(reason == 0)[0]  # only grasps that pass IK and prune are path-checked
+    certifier, continuous, continuous_stats = None, None, None
+    if params.continuous:
+        from components.collision.continuous import PROVEN, ContinuousParams, SegmentCertifier
+
+        certifier = SegmentCertifier(checker, ContinuousParams(True, params.continuous_sphere_depth,
+                                                               params.continuous_max_depth))
+        continuous = np.zeros(m, dtype=np.uint8)
+        continuous_stats = {"n_segments": 0, "n_bisections": 0, "n_exact_distances": 0, "seconds": 0.0}
     if todo.size:
         counts = waypoint_counts(q_start, q[todo], params.max_joint_step)
         n_waypoints[todo] = counts
@@ -99,6 +118,20 @@ def snap_plan_check(checker: RobotCollisionChecker, q_start, q, ik_ok, gripper_i
             hit = first >= 0
             first_collision[todo[begin:end][hit]] = first[hit]
             reason[todo[begin:end][hit]] = PATH_IN_COLLISION
+            if certifier is not None and (~hit).any():
+                free = np.nonzero(~hit)[0]
+                keep = np.isin(path_index, free)
+                renumber = np.full(end - begin, -1)
+                renumber[free] = np.arange(free.size)
+                proof = certifier.certify(waypoints[keep], renumber[path_index[keep]], free.size)
+                rows = todo[begin:end][free]
+                continuous[rows] = proof.code
+                failed = proof.code != PROVEN
+                first_collision[rows[failed]] = proof.first_segment[failed]
+                reason[rows[failed]] = PATH_IN_COLLISION
+                for k in ("n_segments", "n_bisections", "n_exact_distances"):
+                    continuous_stats[k] += getattr(proof, k)
+                continuous_stats["seconds"] += proof.seconds
             begin = end
     return PlanCheckResult(
         reachable=reason == REACHABLE,
@@ -107,4 +140,6 @@ def snap_plan_check(checker: RobotCollisionChecker, q_start, q, ik_ok, gripper_i
         n_waypoints=n_waypoints,
         seconds=time.perf_counter() - started,
         n_path_checked=int(todo.size),
+        continuous=continuous,
+        continuous_stats=continuous_stats,
     )

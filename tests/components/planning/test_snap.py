@@ -88,8 +88,13 @@ def test_tabletop_pipeline_small(model):
     sunk = poses[:1].copy()
     sunk[0, :3, 3] = [0.9, -0.4, -0.02]
     assert prune_gripper(checker, sunk)[0]
-    # Reason-3 labels really collide at first_collision and not before (checked one path at a time).
-    for i in np.nonzero(result.reason == 3)[0][:5]:
+    # Reason-3 labels found at the waypoints really collide at first_collision and not before (checked one
+    # path at a time); those found by the continuous-time proof (between waypoints, or unproven) are free at
+    # every waypoint before first_collision's.
+    for i in np.nonzero(result.reason == 3)[0][:8]:
         w, _ = linear_waypoints(model.q_start.numpy(), ik.q[i : i + 1], result.n_waypoints[i : i + 1])
-        assert checker.path_first_collision(w) == result.first_collision[i]
+        if result.continuous[i] == 0:
+            assert checker.path_first_collision(w) == result.first_collision[i]
+        else:
+            assert checker.path_first_collision(w) == -1 and 0 < result.first_collision[i] < len(w)
         assert checker.path_first_collision(w[: result.first_collision[i]]) == -1
