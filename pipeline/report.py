@@ -101,6 +101,7 @@ def summarise(manifest_path: Path) -> dict | None:
         "blank_depth": blank_depth,
         "image": f"{camera.get('width')}x{camera.get('height')}", "width": (config.get("model") or {}).get("width"),
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
+        "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
         "label_noise": float(np.mean(label_noise)) if label_noise else None,
         "seconds": manifest.get("seconds"), "tasks": tasks,
     }
@@ -177,8 +178,10 @@ def _verdict(row: dict, rows: list[dict] | None = None) -> str:
 def _model_name(row: dict) -> str:
     variant = row.get("variant", "fcn")
     if variant == "blind":
-        return f"{VARIANT_NAMES.get(row.get('network', 'fcn'), row.get('network'))}, depth blanked"
-    return VARIANT_NAMES.get(variant, variant)
+        name = f"{VARIANT_NAMES.get(row.get('network', 'fcn'), row.get('network'))}, depth blanked"
+    else:
+        name = VARIANT_NAMES.get(variant, variant)
+    return name + (f" (replicate {row['replicate']})" if row.get("replicate") else "")
 
 
 def find_variant(rows: list[dict], row: dict, variant: str) -> dict | None:
@@ -187,6 +190,7 @@ def find_variant(rows: list[dict], row: dict, variant: str) -> dict | None:
     return next((r for r in rows if r.get("base", r["experiment"]) == row.get("base", row["experiment"])
                  and r["noise"] == row["noise"] and r.get("variant") == variant
                  and r.get("scenes") == row.get("scenes") and r.get("epochs") == row.get("epochs")
+                 and r.get("replicate", 0) == row.get("replicate", 0)
                  and (variant != "blind" or r.get("network", "fcn") == row.get("network", row.get("variant")))),
                 None)
 
@@ -426,10 +430,45 @@ def calibration_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def spread_table(rows: list[dict]) -> list[str]:
+    """Rows trained again from another initialisation and batch order (`+train.replicate=N`): per setting,
+    the replicates' accuracies overall and on the scene-dependent subset, and whether the full model's
+    lead over its blanked and context-free baselines (same replicate) holds in every one."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        key = (r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network"), r["scenes"]["train"],
+               r.get("epochs"))
+        groups.setdefault(key, []).append(r)
+    lines = ["| experiment | model | noise | train scenes, epochs | replicates | accuracy (each; mean, range) | "
+             "scene-dependent acc (each) | image gain (each) | context gain, scene-dep. (each) |",
+             "|---|---|---|---:|---:|---|---|---|---|"]
+    for (base, noise, variant, network, n_train, epochs), members in groups.items():
+        if len(members) < 2:
+            continue
+        members = sorted(members, key=lambda r: r.get("replicate", 0))
+        acc = [100 * r["metrics"]["accuracy"] for r in members]
+        dep = [(_dependent(r) or {}).get("accuracy") for r in members]
+        gains, contexts = [], []
+        if not _is_baseline(members[0]):
+            for r in members:
+                blind, cf = find_variant(rows, r, "blind"), find_variant(rows, r, _baseline_variant(r, "context_free"))
+                gains.append(_gain(r["metrics"]["accuracy"], blind["metrics"]["accuracy"]) if blind else "no run")
+                contexts.append(_gain((_dependent(r) or {}).get("accuracy"), (_dependent(cf) or {}).get("accuracy"))
+                                if cf else "no run")
+        name = _model_name({**members[0], "replicate": 0})
+        lines.append(f"| {base} | {name} | {noise} | {n_train}, {epochs} | {len(members)} | "
+                     f"{' / '.join(f'{a:.1f}' for a in acc)}; {np.mean(acc):.1f}, {max(acc) - min(acc):.1f} | "
+                     f"{' / '.join(_pct(d) for d in dep)} | {' / '.join(gains) or 'baseline'} | "
+                     f"{' / '.join(contexts) or 'baseline'} |")
+    return lines
+
+
 def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:
     """(base, noise, variant, network, epochs) -> rows over >= 2 training-set sizes, by size."""
     curves: dict[tuple, dict[int, dict]] = {}
     for r in rows:
+        if r.get("replicate"):
+            continue  # the curve is of first runs; replicates are in the spread table
         curves.setdefault((r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network"),
                            r.get("epochs")), {})[r["scenes"]["train"]] = r
     return {k: [v[n] for n in sorted(v)] for k, v in curves.items() if len(v) >= 2}
@@ -540,6 +579,13 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
                   "whose validation safety holds at the target, predicting at least the stated number of proposals, "
                   "with the Wilson lower bound of that safety at the target; the test scenes show what it reaches.",
                   "", *calibration, ""]
+    spread = spread_table(rows)
+    if len(spread) > 2:
+        lines += ["## Run-to-run spread", "",
+                  "The same setting trained again from another initialisation and batch order (`+train.replicate=N`; "
+                  "same scenes and labels). Image gain: full minus blanked accuracy, each replicate against its own "
+                  "blanked twin; context gain: full minus context-free accuracy on the scene-dependent proposals. A "
+                  "gain smaller than the range of the replicates is not a finding.", "", *spread, ""]
     lines += learning_curve_section(rows, out, figures_dir)
     remarks = notes(rows)
     if remarks:

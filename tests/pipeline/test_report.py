@@ -59,3 +59,18 @@ def test_verdict_holds_only_against_its_baselines():
     table = "\n".join(image_table(rows))
     assert "| +35.0 |" in table  # context gain: 85 - 50 on the scene-dependent subset
     assert "+2.0 / +5.0" in table  # image gain: overall and on the scene-dependent subset
+
+
+def test_replicates_pair_with_their_own_baselines_and_show_their_spread():
+    from pipeline.report import _verdict, spread_table
+
+    def rep(variant, accuracy, dependent, replicate):
+        return {**_variant_row(variant, accuracy, dependent), "replicate": replicate}
+
+    rows = [rep("fcn_pixel", 0.92, 0.85, 0), rep("blind", 0.90, 0.80, 0), rep("context_free", 0.91, 0.50, 0),
+            rep("fcn_pixel", 0.88, 0.78, 1), rep("blind", 0.89, 0.82, 1), rep("context_free", 0.90, 0.52, 1)]
+    assert "holds against its baselines" in _verdict(rows[0], rows)
+    assert "fails" in _verdict(rows[3], rows) and "78.0 vs 82.0" in _verdict(rows[3], rows)  # its own replicate's blind
+    table = "\n".join(spread_table(rows))
+    assert "| 2 | 92.0 / 88.0; 90.0, 4.0 |" in table  # the full model: each, mean and range
+    assert "+2.0 / -1.0" in table  # image gain per replicate: it does not hold in replicate 1
