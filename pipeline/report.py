@@ -104,7 +104,35 @@ def summarise(manifest_path: Path) -> dict | None:
         "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
         "label_noise": float(np.mean(label_noise)) if label_noise else None,
         "seconds": manifest.get("seconds"), "tasks": tasks,
+        "blocking": blocking_metrics(tasks),
     }
+
+
+def blocking_metrics(tasks: list[dict]) -> dict | None:
+    """On the test proposals reachable with their own object alone (reference label reachable): does the
+    model tell those the rest of the scene blocks from those it leaves reachable? The scene-dependent
+    subset is one-sided (the clutter only takes reachability away), so its accuracy rewards predicting
+    "unreachable"; the balanced accuracy here (mean of the recall on the unblocked and the specificity on
+    the blocked) does not: always "reachable" and always "unreachable" both score 50."""
+    task = next((t for t in tasks if t["stage"] == "evaluate"), None)
+    if task is None:
+        return None
+    try:
+        group = _open(task["path"])
+        if "proposals" not in group or "reference" not in group["proposals"]:
+            return None
+        p = np.asarray(group["proposals/p"][...])
+        reachable = np.asarray(group["proposals/reachable"][...], dtype=bool)
+        reference = np.asarray(group["proposals/reference"][...], dtype=bool)
+    except (OSError, KeyError, ValueError):
+        return None
+    predicted = p >= 0.5
+    free, blocked = reference & reachable, reference & ~reachable
+    if not free.any() or not blocked.any():
+        return None
+    recall, specificity = float(predicted[free].mean()), float((~predicted[blocked]).mean())
+    return {"n_free": int(free.sum()), "n_blocked": int(blocked.sum()), "recall_free": recall,
+            "specificity_blocked": specificity, "balanced_accuracy": (recall + specificity) / 2}
 
 
 def _seed_verdict(row: dict) -> tuple[str, bool | None]:
@@ -375,8 +403,9 @@ def image_table(rows: list[dict]) -> list[str]:
     """Per full model: the scene-dependent subset, its baselines on it and overall, and the gains."""
     lines = ["| experiment | model | noise | train scenes, epochs | scene-dependent test proposals | accuracy: all / scene-dep. / rest | "
              "context-free: all / scene-dep. | blanked: all / scene-dep. | context gain (scene-dep.) | "
-             "image gain: all / scene-dep. | scene-blind oracle acc | majority acc |",
-             "|---|---|---|---:|---:|---|---|---|---:|---|---:|---:|"]
+             "image gain: all / scene-dep. | scene-blind oracle acc | majority acc | blocked by the scene? balanced acc: "
+             "full / context-free / blanked |",
+             "|---|---|---|---:|---:|---|---|---|---:|---|---:|---:|---|"]
     for r in rows:
         if _is_baseline(r) or r["experiment"].endswith("_untargeted"):
             continue
@@ -396,8 +425,13 @@ def image_table(rows: list[dict]) -> list[str]:
             f"{r['scenes']['train']}, {r['epochs']} | {dep['n_proposals']} ({_pct(dep.get('share'))}%) | {_pct(m['accuracy'])} / "
             f"{_pct(dep.get('accuracy'))} / {_pct(rest.get('accuracy'))} | {cf_txt} | {blind_txt} | {context_gain} | "
             f"{image_all} / {image_dep} | {_pct((m.get('oracle') or {}).get('accuracy'))} | "
-            f"{_pct((m.get('majority') or {}).get('accuracy'))} |")
+            f"{_pct((m.get('majority') or {}).get('accuracy'))} | {_balanced(r)} / {_balanced(cf)} / {_balanced(blind)} |")
     return lines
+
+
+def _balanced(row: dict | None) -> str:
+    blocking = None if row is None else row.get("blocking")
+    return "n/a" if blocking is None else _pct(blocking["balanced_accuracy"])
 
 
 def reason_table(rows: list[dict]) -> list[str]:
@@ -568,7 +602,12 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
                   "own pixel (1x1 convolutions), trained the same way. Blanked: the same model with depth zeroed (it "
                   "still sees the proposal channels, which outline every object). Scene-blind oracle: predicting each "
                   "proposal's object-alone label (wrong on every scene-dependent proposal by construction). Gains in "
-                  "accuracy points.", "", *image, ""]
+                  "accuracy points. The scene-dependent subset is one-sided: the rest of the scene only takes "
+                  "reachability away, so a model that predicts \"unreachable\" more often scores higher on it. "
+                  "\"Blocked by the scene?\" asks the question both ways: among the test proposals reachable with "
+                  "their own object alone, the balanced accuracy (mean of the recall on those the scene leaves "
+                  "reachable and the specificity on those it blocks; 50 for any constant prediction).",
+                  "", *image, ""]
     reasons = reason_table(rows)
     if len(reasons) > 2:
         lines += ["## Accuracy by label reason (%)", "", *reasons, ""]

@@ -74,3 +74,26 @@ def test_replicates_pair_with_their_own_baselines_and_show_their_spread():
     table = "\n".join(spread_table(rows))
     assert "| 2 | 92.0 / 88.0; 90.0, 4.0 |" in table  # the full model: each, mean and range
     assert "+2.0 / -1.0" in table  # image gain per replicate: it does not hold in replicate 1
+
+
+def test_blocked_by_the_scene_is_balanced(tmp_path):
+    import numpy as np
+
+    from pipeline.report import blocking_metrics
+    from pipeline.stage import StageOutput
+    from pipeline.store import Store
+
+    store = Store(tmp_path)
+    store.prepare()
+    reference = np.array([1, 1, 1, 1, 0, 1], bool)
+    reachable = np.array([1, 1, 0, 0, 0, 1], bool)  # proposals 2, 3: blocked by the scene
+    p = np.array([0.9, 0.2, 0.1, 0.7, 0.9, 0.6], np.float32)
+    path = store.write("evaluate", "e", StageOutput({"proposals/p": p, "proposals/reachable": reachable,
+                                                    "proposals/reference": reference}), {"stage": "evaluate"})
+    out = blocking_metrics([{"stage": "evaluate", "path": str(path)}])
+    assert (out["n_free"], out["n_blocked"]) == (3, 2)
+    assert out["recall_free"] == 2 / 3 and out["specificity_blocked"] == 0.5
+    assert abs(out["balanced_accuracy"] - (2 / 3 + 0.5) / 2) < 1e-12
+    always = store.write("evaluate", "a", StageOutput({"proposals/p": np.ones(6, np.float32), "proposals/reachable":
+                                                       reachable, "proposals/reference": reference}), {"stage": "evaluate"})
+    assert blocking_metrics([{"stage": "evaluate", "path": str(always)}])["balanced_accuracy"] == 0.5
