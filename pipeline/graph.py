@@ -31,7 +31,8 @@ class Task:
 
 
 def stage_params(stage: Stage, config: dict) -> dict:
-    return {path: select(config, path) for path in stage.reads}
+    params = {path: select(config, path) for path in stage.reads}
+    return stage.key_params(params) if stage.key_params is not None else params
 
 
 def scene_counts(config: dict) -> dict[str, int]:

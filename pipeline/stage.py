@@ -60,6 +60,9 @@ class Stage:
     resumable: bool = False
     # dimension names: (fnmatch pattern of an array path, names), the first match wins
     dims: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    # params -> the params that change the output (the key and the stage function see these): for a stage
+    # whose reads depend on a choice inside them (a planner that does not use the collision checker)
+    key_params: Callable[[dict], dict] | None = None
 
     def dimension_names(self, arrays) -> dict[str, tuple[str, ...]]:
         """The declared dimension names of each array whose rank they fit."""
@@ -97,7 +100,7 @@ STAGES: dict[str, Stage] = {}
 def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (), per_scene: bool = True,
              optional_inputs: dict[str, Callable[[dict], bool]] | None = None, imports: tuple[str, ...] = (),
              roles: tuple[str, ...] | None = None, resumable: bool = False,
-             dims: dict[str, tuple[str, ...]] | None = None):
+             dims: dict[str, tuple[str, ...]] | None = None, key_params: Callable[[dict], dict] | None = None):
     """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
 
     Per-scene stages name other per-scene stages as inputs. Aggregate stages (per_scene=False) name
@@ -109,7 +112,9 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
     (per-scene stages): the scene roles the stage runs for; None runs it for every scene. `resumable`: the
     task gets a work folder (RunContext.work_dir) that survives a killed run and goes once its artifact
     is written. `dims`: {array path pattern (fnmatch): dimension names}, stored with the arrays so that
-    xarray opens the artifact (arrays matching no pattern get generic names)."""
+    xarray opens the artifact (arrays matching no pattern get generic names). `key_params`: cuts the
+    params read to those that change the output, so that a setting the stage does not use for this
+    choice leaves its key alone."""
 
     def wrap(fn):
         if name in STAGES:
@@ -119,7 +124,7 @@ def register(name: str, version: str, reads: tuple[str, ...], inputs: tuple[str,
         STAGES[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_scene,
                              tuple((optional_inputs or {}).items()), tuple(imports),
                              None if roles is None else tuple(roles), bool(resumable),
-                             tuple((pattern, tuple(names)) for pattern, names in (dims or {}).items()))
+                             tuple((pattern, tuple(names)) for pattern, names in (dims or {}).items()), key_params)
         return fn
 
     return wrap

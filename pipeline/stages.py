@@ -91,8 +91,9 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
     model = robot_model(scene, device)
     if name == "exact":
         checker = RobotCollisionChecker(model, meshes)
-    else:
-        checker = FastCollisionChecker(model, meshes, FastParams.from_dict(collision))
+    else:  # in front of the scene's exact checker, built once (prune has usually built it already)
+        checker = FastCollisionChecker(model, meshes, FastParams.from_dict(collision),
+                                       exact=collision_checker(scene, device, {"name": "exact"}))
     with _CHECKER_LOCK:
         _CHECKERS[cache_key] = checker
         while len(_CHECKERS) > 4:
@@ -182,28 +183,42 @@ def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                         "rotation_tolerance": ik_params.rotation_tolerance})
 
 
-@register("prune", "2", reads=("collision",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS,
-          dims={"*": PROPOSAL})
+@register("prune", "3", reads=(), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS, dims={"*": PROPOSAL})
 def prune_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    """The open gripper at each grasp pose against the scene, by the exact checker: what `collision`
+    says does not change it (the fast checker prunes with the exact one), so its key holds no setting.
+    plan_check's fast checker reuses this exact checker (collision_checker's cache)."""
     from components.planning import prune_gripper
 
-    checker = collision_checker(inputs["scene"], ctx.device, params["collision"])
+    checker = collision_checker(inputs["scene"], ctx.device, {"name": "exact"})
     in_collision = prune_gripper(checker, inputs["grasps"]["pose"])
     return StageOutput({"gripper_in_collision": in_collision.astype(bool)},
-                       {"n_pruned": int(in_collision.sum()), "collision": params["collision"]["name"]})
+                       {"n_pruned": int(in_collision.sum()), "collision": "exact"})
 
 
-def _planner_reads_depth(params: dict) -> bool:
-    return params["planner"]["name"] == "depth_snap"
+def _planner_reads(input_name: str):
+    """optional_inputs predicate: does the chosen planner read this per-scene input (prune or render)?"""
+    def reads(params: dict) -> bool:
+        from components.planning.registry import planner_spec
+
+        return planner_spec(params["planner"]).extra_input == input_name
+    return reads
+
+
+def _label_params(subtrees: tuple[str, ...]):
+    def cut(params: dict) -> dict:
+        from components.planning.registry import label_params
+
+        return label_params(params, subtrees)
+    return cut
 
 
 def _check_planner(planner: dict) -> tuple[str, dict]:
-    from components.planning import PLANNERS
+    from components.planning.registry import planner_spec
 
     planner = dict(planner)
+    planner_spec(planner)  # an unknown name is refused, naming the known ones
     name = planner.pop("name")
-    if name not in PLANNERS:
-        raise ValueError(f"planner={name!r} is not one of {', '.join(PLANNERS)}")
     return name, planner
 
 
@@ -248,8 +263,8 @@ def _checker_labels(name: str, planner: dict, checker, q_start, ik_q, ik_ok, pru
 
 
 @register("plan_check", "2", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
-          optional_inputs={"prune": lambda p: not _planner_reads_depth(p), "render": _planner_reads_depth},
-          imports=_LABEL_IMPORTS,
+          optional_inputs={"prune": _planner_reads("prune"), "render": _planner_reads("render")},
+          imports=_LABEL_IMPORTS, key_params=_label_params(("collision", "ik")),
           dims={"q": ("proposal", "joint"), "*": PROPOSAL})
 def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The label, by the planner `planner.name` names (components/planning); depth_snap has the render
@@ -292,7 +307,7 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
 
 
 @register("reference", "1", reads=("planner", "ik"), inputs=("scene", "grasps", "ik"),
-          roles=("val", "test"), imports=_LABEL_IMPORTS,
+          roles=("val", "test"), imports=_LABEL_IMPORTS, key_params=_label_params(("ik",)),
           dims={"*": PROPOSAL})
 def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """Reference labels: each proposal labelled again by the same planner and IK solutions with its own

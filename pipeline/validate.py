@@ -51,6 +51,10 @@ def validate_config(config: dict, robot: bool = True) -> None:
     _check_device("device", select(config, "device"), local=not remote)  # on a cluster the workers hold the GPUs
     if select(config, "model.width") <= 0:
         raise ConfigError(f"model.width={select(config, 'model.width')!r}: must be positive")
+    from components.planning.registry import PLANNERS
+
+    if select(config, "planner").get("name") not in PLANNERS:
+        raise ConfigError(f"planner.name={select(config, 'planner').get('name')!r}: must be one of {', '.join(PLANNERS)}")
     step = select(config, "planner.max_joint_step")
     if not (isinstance(step, (int, float)) and step > 0):
         raise ConfigError(f"planner.max_joint_step={step!r}: must be a positive number of radians")

@@ -4,10 +4,9 @@ from components.planning.depth import DepthOccupancy, DepthRobot, DepthSnapParam
 from components.planning.multi import candidate_solutions, ik_any_free_plan_check, snap_multi_plan_check
 from components.planning.noise import label_noise
 from components.planning.prune import prune_gripper
+from components.planning.registry import PLANNER_SPECS, PLANNERS, PlannerSpec, label_params, planner_spec
 from components.planning.snap import PlanCheckResult, SnapParams, snap_plan_check
 
-PLANNERS = ("snap", "ik_any_free", "snap_multi", "depth_snap")
-
-__all__ = ["PLANNERS", "DepthOccupancy", "DepthRobot", "DepthSnapParams", "PlanCheckResult", "SnapParams",
+__all__ = ["PLANNERS", "PLANNER_SPECS", "PlannerSpec", "label_params", "planner_spec", "DepthOccupancy", "DepthRobot", "DepthSnapParams", "PlanCheckResult", "SnapParams",
            "candidate_solutions", "depth_snap_plan_check", "ik_any_free_plan_check", "label_noise", "prune_gripper",
            "snap_multi_plan_check", "snap_plan_check"]

@@ -53,9 +53,26 @@ def test_planner_step_touches_labels_and_after(base):
                                                                      "train"]
 
 
-def test_collision_checker_choice_spares_reference_labels(base):
-    # the reference stage always runs the exact checker (same labels), so collision=exact leaves it cached
-    assert _changed(base, _keys(["collision=exact"])) == ["encode", "evaluate", "plan_check", "prune", "train"]
+def test_collision_checker_choice_spares_reference_labels_and_prune(base):
+    # prune and the reference stage always run the exact checker (the fast one gives the same labels),
+    # so collision=exact leaves them cached
+    assert _changed(base, _keys(["collision=exact"])) == ["encode", "evaluate", "plan_check", "train"]
+
+
+def test_a_setting_a_stage_does_not_use_leaves_its_key():
+    # prune vs the fast checker's settings
+    assert "prune" not in _changed(_keys([]), _keys(["collision.sdf_spacing=0.02"]))
+    assert _changed(_keys([]), _keys(["collision.sdf_spacing=0.02"])) == ["encode", "evaluate", "plan_check", "train"]
+    # depth_snap vs `collision`: no checker, so no label changes
+    depth = _keys(["planner=depth_snap"])
+    assert _changed(depth, _keys(["planner=depth_snap", "collision=exact"])) == []
+    assert _changed(depth, _keys(["planner=depth_snap", "collision.sdf_spacing=0.02"])) == []
+    # ik_any_free vs planner.max_joint_step: no path, the goal configuration alone
+    free = _keys(["planner=ik_any_free"])
+    assert _changed(free, _keys(["planner=ik_any_free", "planner.max_joint_step=0.1"])) == []
+    # snap vs `ik`: it reads the ik artifact (whose key has ik's settings), not the settings themselves
+    snap, snap_ik = _keys([]), _keys(["ik.restarts=4"])
+    assert "ik" in _changed(snap, snap_ik)
 
 
 def test_baselines_touch_train_and_evaluate_only(base):
