@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import dataclasses
 import multiprocessing
 import logging
 import os
 import sys
 import time
 import traceback
+import uuid
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -47,6 +49,9 @@ class Runtime:
     verify: bool = True  # re-hash a cached artifact a computing task reads (a corrupt one is moved aside, recomputed)
     audit: bool = False  # re-hash every cached artifact, read or not (see pipeline/plan.py)
     aggregate_device: str | None = None  # device of train / evaluate (None = device)
+    # one per run_tasks call: tasks of one run share the arrays they read (pipeline.store's array cache),
+    # verified once; a later run reads (and verifies) them again
+    run_id: str | None = None
 
 
 def thread_counts(executor: dict) -> dict:
@@ -104,7 +109,7 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     below finds nothing, unless another run on the same store wrote the artifact since (then it is used)."""
     import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
 
-    store = Store(runtime.store_root, runtime.storage_options)
+    store = Store(runtime.store_root, runtime.storage_options, cache_scope=runtime.run_id)
     start = time.perf_counter()
     record = task_record(task, store)
     worker = _worker_address()
@@ -236,6 +241,7 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
     task (in this process for local executors; the slowest worker for distributed ones; 0 when nothing
     computes: then no executor starts at all)."""
     timings = timings if timings is not None else {}
+    runtime = dataclasses.replace(runtime, run_id=uuid.uuid4().hex)
     store = Store(runtime.store_root, runtime.storage_options)
     plan = plan_tasks(tasks, store, verify=runtime.verify, audit=runtime.audit, threads=os.cpu_count() or 1)
     timings["plan_seconds"] = plan.seconds

@@ -244,9 +244,10 @@ def _checker_labels(name: str, planner: dict, checker, q_start, ik_q, ik_ok, pru
         snap = SnapParams.from_dict(planner)
         result = snap_plan_check(checker, q_start, ik_q, ik_ok, pruned, snap)
         attrs = {"max_joint_step": float(snap.max_joint_step), "continuous": bool(snap.continuous)}
-        if result.continuous_stats is not None:
-            attrs["continuous_stats"] = {**result.continuous_stats,
-                                         "codes": {str(c): int((result.continuous == c).sum()) for c in range(4)}}
+        if result.continuous_stats is not None:  # its seconds are the run's, not the artifact's: to the manifest
+            stats = dict(result.continuous_stats)
+            attrs["continuous_seconds"] = float(stats.pop("seconds"))
+            attrs["continuous_stats"] = {**stats, "codes": {str(c): int((result.continuous == c).sum()) for c in range(4)}}
         return result, attrs
     q_cands, ok_cands = candidates
     if name == "ik_any_free":

@@ -14,9 +14,11 @@ import json
 import os
 import shutil
 import tempfile
+import threading
 import time
 import uuid
 import warnings
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +34,50 @@ WORK_DIR = ".work"  # resumable work of tasks whose artifact is not written yet 
 # zarr warns on every consolidation (from its event-loop thread, so a local catch_warnings misses it)
 warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part", module="zarr")
 CORRUPT_PREFIX = ".corrupt-"  # an artifact that failed verification, moved aside (kept for inspection)
+
+
+class _ArrayCache:
+    """Verified arrays of this process, by (run, store, stage, key, array, checksum): a scene's artifact is read by
+    five stages, and each read of a small array through zarr costs milliseconds. Artifacts never change
+    under their key (a corrupt one is moved aside, and its recomputation has the same bytes), so a verified
+    array stays valid. Cached arrays are read-only: a stage that wants to change one copies it. Bounded
+    by bytes, least recently used first out."""
+
+    def __init__(self, max_bytes: int):
+        self.max_bytes, self.bytes = int(max_bytes), 0
+        self.items: OrderedDict[tuple, np.ndarray] = OrderedDict()
+        self.lock = threading.Lock()
+
+    def get(self, key: tuple) -> np.ndarray | None:
+        with self.lock:
+            array = self.items.get(key)
+            if array is not None:
+                self.items.move_to_end(key)
+            return array
+
+    def put(self, key: tuple, array: np.ndarray) -> None:
+        if array.nbytes > self.max_bytes // 8:
+            return  # large arrays (training images, checkpoints) are read once
+        array.flags.writeable = False
+        with self.lock:
+            if self.items and next(iter(self.items))[0] != key[0]:
+                self.items.clear()  # a new run: what the last one verified is not this one's proof
+                self.bytes = 0
+            if key in self.items:
+                return
+            self.items[key] = array
+            self.bytes += array.nbytes
+            while self.bytes > self.max_bytes and self.items:
+                _, old = self.items.popitem(last=False)
+                self.bytes -= old.nbytes
+
+    def clear(self) -> None:
+        with self.lock:
+            self.items.clear()
+            self.bytes = 0
+
+
+_ARRAYS = _ArrayCache(int(os.environ.get("REACHFCN_ARRAY_CACHE_MB", "256")) * 2**20)
 
 
 class StoreError(RuntimeError):
@@ -85,7 +131,9 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
 
 
 class Store:
-    def __init__(self, root: str | os.PathLike, storage_options: dict | None = None):
+    def __init__(self, root: str | os.PathLike, storage_options: dict | None = None, cache_scope: str | None = None):
+        # cache_scope (a run's id): verified arrays are shared between the reads of that scope (_ArrayCache)
+        self.cache_scope = cache_scope
         self.url = is_url(root)
         self.storage_options = dict(storage_options or {})
         if self.url:
@@ -316,6 +364,11 @@ class Store:
         names = sorted(checksums)
 
         def load(name: str) -> np.ndarray:
+            cache_key = (self.cache_scope, str(self.root), stage, key, name, checksums[name])
+            use_cache = check and self.cache_scope is not None  # unchecked reads (verify, audit) see the disk
+            cached = _ARRAYS.get(cache_key) if use_cache else None
+            if cached is not None:  # verified when it was first read; artifacts never change under a key
+                return cached
             try:
                 array = np.asarray(group[name][...])
             except Exception as err:  # zarr/codec errors on bad bytes take many types
@@ -324,6 +377,8 @@ class Store:
             if check and array_checksum(array) != checksums[name]:
                 raise CorruptArtifact(f"artifact {path}: array {name!r} does not match its recorded checksum "
                                       "(altered or truncated)")
+            if use_cache:
+                _ARRAYS.put(cache_key, array)
             return array
 
         return ArtifactView(stage, key, attrs, load, names)
