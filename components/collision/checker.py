@@ -20,10 +20,16 @@ can see it):
   gaps (link0/link1, link2/link3, link6/link7 do not always overlap), so in practice every moving link
   gets the batched one-vertex containment test per waypoint (AABB-prefiltered: cheap).
 Open (non-watertight) environment meshes have no inside: only their triangles count.
+
+The narrow-phase API that the fast checker (fast.py) and the continuous-time proof (continuous.py) build
+on is public: link_poses, probe_points, inside_environment, narrow_first_collisions, collide_links,
+plus the geometry attributes (links, geometry, env_objects, self_pair_ids, gripper_ids). Both checkers
+satisfy the CollisionChecker protocol below.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import fcl
 import numpy as np
@@ -34,6 +40,23 @@ from components.collision.geometry import aabbs_overlap, collide, fcl_bvh, fcl_t
 from components.collision.self_collision import SelfCollisionPairs, compute_self_collision_pairs
 from components.embree import contains
 from components.robot.model import RobotModel
+
+
+@runtime_checkable
+class CollisionChecker(Protocol):
+    """What the label planners use: RobotCollisionChecker (exact) and FastCollisionChecker (the same results)."""
+
+    model: object
+    links: list
+
+    def gripper_in_collision(self, world_from_tcp) -> np.ndarray: ...
+
+    def first_collisions(self, q_waypoints, path_index: np.ndarray, n_paths: int,
+                         reset_stats: bool = True) -> np.ndarray: ...
+
+    def path_first_collision(self, q_waypoints) -> int: ...
+
+    def in_collision(self, q) -> np.ndarray: ...
 
 
 @dataclass
@@ -108,8 +131,8 @@ class RobotCollisionChecker:
 
         self.probe_links_for_paths, self.root_inside_environment = self._containment_plan()
         if self.self_pair_ids:
-            start = self._poses(model.q_start[None])
-            hits = [i for i, (a, b) in enumerate(self.self_pair_ids) if self._collide_links(start[0], a, b)]
+            start = self.link_poses(model.q_start[None])
+            hits = [i for i, (a, b) in enumerate(self.self_pair_ids) if self.collide_links(start[0], a, b)]
             if hits:
                 raise ValueError(f"robot.q_start is in self-collision: {[self.self_pairs.checked[i] for i in hits]}")
 
@@ -127,25 +150,25 @@ class RobotCollisionChecker:
                 anchored.add(other)
                 frontier.append(other)
         with torch.no_grad():
-            root_pose = self._poses(self.model.q_start[None])[0, root]
-        root_inside = bool(self._inside_environment(self._probe_points(root_pose[None, None], [root]))[0])
+            root_pose = self.link_poses(self.model.q_start[None])[0, root]
+        root_inside = bool(self.inside_environment(self.probe_points(root_pose[None, None], [root]))[0])
         return [i for i in range(len(self.links)) if i not in anchored], root_inside
 
-    def _poses(self, q: torch.Tensor) -> np.ndarray:
+    def link_poses(self, q: torch.Tensor) -> np.ndarray:
         """World poses of all collision links: q [N, dof] -> [N, L, 4, 4] float64."""
         return self.model.fk_stacked(q, self.links).double().cpu().numpy()
 
-    def _collide_links(self, poses: np.ndarray, a: int, b: int) -> bool:
+    def collide_links(self, poses: np.ndarray, a: int, b: int) -> bool:
         self.geometry[a].fcl_object.setTransform(fcl_transform(poses[a]))
         self.geometry[b].fcl_object.setTransform(fcl_transform(poses[b]))
         return collide(self.geometry[a].fcl_object, self.geometry[b].fcl_object, self.request)
 
-    def _probe_points(self, poses: np.ndarray, link_ids: list[int]) -> np.ndarray:
+    def probe_points(self, poses: np.ndarray, link_ids: list[int]) -> np.ndarray:
         """[N, len(link_ids), 4, 4] poses -> [N, len(link_ids), 3] one hull vertex per link, world frame."""
         local = np.stack([self.geometry[i].probe_point for i in link_ids])  # [K, 3]
         return np.einsum("nkij,kj->nki", poses[..., :3, :3], local) + poses[..., :3, 3]
 
-    def _inside_environment(self, points: np.ndarray) -> np.ndarray:
+    def inside_environment(self, points: np.ndarray) -> np.ndarray:
         """[N, K, 3] -> [N] bool: any point strictly inside a closed environment mesh."""
         flat = points.reshape(-1, 3)
         inside = np.zeros(len(flat), dtype=bool)
@@ -157,7 +180,7 @@ class RobotCollisionChecker:
                 inside[near] = contains(mesh, flat[near])
         return inside.reshape(points.shape[:2]).any(axis=1)
 
-    def _first_collisions(self, poses: np.ndarray, link_ids: list[int], group: np.ndarray, first: np.ndarray,
+    def narrow_first_collisions(self, poses: np.ndarray, link_ids: list[int], group: np.ndarray, first: np.ndarray,
                           offset: np.ndarray, check_self: bool, inside: np.ndarray | None,
                           allowed_links: np.ndarray | None = None, allowed_pairs: np.ndarray | None = None,
                           row_ids: np.ndarray | None = None) -> None:
@@ -242,10 +265,10 @@ class RobotCollisionChecker:
         if index.size == 0 or not self.env_objects:
             return result
         poses = np.einsum("mij,gjk->mgik", world_from_tcp[index], self.tcp_from_gripper_link)  # [m', G, 4, 4]
-        inside = self._inside_environment(self._probe_points(poses, self.gripper_ids))
+        inside = self.inside_environment(self.probe_points(poses, self.gripper_ids))
         first = np.full(index.size, -1)
         group = np.arange(index.size)  # every pose is its own one-configuration "path"
-        self._first_collisions(poses, self.gripper_ids, group, first, group, check_self=False, inside=inside)
+        self.narrow_first_collisions(poses, self.gripper_ids, group, first, group, check_self=False, inside=inside)
         result[index] = first >= 0
         return result
 
@@ -268,14 +291,14 @@ class RobotCollisionChecker:
             end = min(begin + self.fk_chunk, len(q_waypoints))
             t0 = time.perf_counter()
             with torch.no_grad():
-                poses = self._poses(q_waypoints[begin:end])  # [n, L, 4, 4]
+                poses = self.link_poses(q_waypoints[begin:end])  # [n, L, 4, 4]
             self.stats.fk_seconds += time.perf_counter() - t0
             inside = None
             if self.probe_links_for_paths:
-                probes = self._probe_points(poses[:, self.probe_links_for_paths], self.probe_links_for_paths)
-                inside = self._inside_environment(probes)
+                probes = self.probe_points(poses[:, self.probe_links_for_paths], self.probe_links_for_paths)
+                inside = self.inside_environment(probes)
             # Offsets shifted so that c - offset[g] stays the index within the path across chunks.
-            self._first_collisions(poses, all_links, path_index[begin:end], first, offset - begin, True, inside)
+            self.narrow_first_collisions(poses, all_links, path_index[begin:end], first, offset - begin, True, inside)
         return first
 
     def path_first_collision(self, q_waypoints) -> int:
@@ -292,17 +315,17 @@ class RobotCollisionChecker:
         """[N] bool: any collision link (arm or gripper) touches the environment at configurations q [N, dof]."""
         q = torch.as_tensor(np.asarray(q), device=self.model.device, dtype=self.model.dtype).reshape(-1, self.model.dof)
         with torch.no_grad():
-            poses = self._poses(q)
+            poses = self.link_poses(q)
         n = len(poses)
         moving = self.probe_links_for_paths
-        inside = self._inside_environment(self._probe_points(poses[:, moving], moving)) if moving else None
+        inside = self.inside_environment(self.probe_points(poses[:, moving], moving)) if moving else None
         if self.root_inside_environment:
             return np.ones(n, dtype=bool)
         first, group = np.full(n, -1), np.arange(n)
-        self._first_collisions(poses, list(range(len(self.links))), group, first, group, check_self=False, inside=inside)
+        self.narrow_first_collisions(poses, list(range(len(self.links))), group, first, group, check_self=False, inside=inside)
         return first >= 0
 
     def in_self_collision(self, q) -> np.ndarray:
         """[N] bool: self-collision only, with the checked pairs (for tests and diagnostics)."""
-        poses = self._poses(torch.as_tensor(np.asarray(q), device=self.model.device, dtype=self.model.dtype).reshape(-1, self.model.dof))
-        return np.array([any(self._collide_links(p, a, b) for a, b in self.self_pair_ids) for p in poses], dtype=bool)
+        poses = self.link_poses(torch.as_tensor(np.asarray(q), device=self.model.device, dtype=self.model.dtype).reshape(-1, self.model.dof))
+        return np.array([any(self.collide_links(p, a, b) for a, b in self.self_pair_ids) for p in poses], dtype=bool)

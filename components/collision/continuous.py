@@ -65,7 +65,7 @@ def motion_bounds(checker) -> np.ndarray:
     model, exact = checker.model, getattr(checker, "exact", checker)
     with torch.no_grad():
         _, _, origins = model._joint_frames(model.q_start[None], True)
-        poses = exact._poses(model.q_start[None])[0]  # [L, 4, 4]
+        poses = exact.link_poses(model.q_start[None])[0]  # [L, 4, 4]
     origins = np.stack([o[0].double().cpu().numpy() for o in origins])  # [dof, 3] world, at q_start
     dof = len(origins)
     steps = np.linalg.norm(np.diff(origins, axis=0), axis=1)  # |o_{k+1} - o_k|, constant
@@ -160,7 +160,7 @@ class SegmentCertifier:
         q_u, kind_u, entity_u = unique[:, :-2], unique[:, -2].astype(np.int64), unique[:, -1].astype(np.int64)
         exact, request = self.exact, fcl.DistanceRequest()
         with torch.no_grad():
-            poses = exact._poses(torch.as_tensor(q_u, device=self.model.device, dtype=self.model.dtype))
+            poses = exact.link_poses(torch.as_tensor(q_u, device=self.model.device, dtype=self.model.dtype))
         out, touching = np.empty(len(q_u)), np.zeros(len(q_u), dtype=bool)
         for i in range(len(q_u)):
             if kind_u[i] == 0:

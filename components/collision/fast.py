@@ -153,7 +153,7 @@ class FastCollisionChecker:
         attach = model._link_attach
         with torch.no_grad():
             _, _, origins = model._joint_frames(model.q_start[None], True)
-            poses0 = exact._poses(model.q_start[None])[0]  # [L, 4, 4]
+            poses0 = exact.link_poses(model.q_start[None])[0]  # [L, 4, 4]
         origins = [o[0].double().cpu().numpy() for o in origins]  # world joint origins at q_start
         tables = []
         for p, (a, b) in enumerate(exact.self_pair_ids):
@@ -184,7 +184,7 @@ class FastCollisionChecker:
                 q = np.tile(model.q_start.cpu().double().numpy(), (len(grid), 1))
                 q[:, joints] = grid
                 with torch.no_grad():
-                    poses = exact._poses(torch.as_tensor(q, device=model.device, dtype=model.dtype))
+                    poses = exact.link_poses(torch.as_tensor(q, device=model.device, dtype=model.dtype))
                 obj_a, obj_b = exact.geometry[a].fcl_object, exact.geometry[b].fcl_object
                 request, values = fcl.DistanceRequest(), np.empty(len(grid))
                 obj_a.setTransform(fcl.Transform())
@@ -334,11 +334,11 @@ class FastCollisionChecker:
             exact = self.exact
             index = finite[rows]
             poses = np.einsum("mij,gjk->mgik", world_from_tcp[index], exact.tcp_from_gripper_link)
-            inside = exact._inside_environment(exact._probe_points(poses, exact.gripper_ids))
+            inside = exact.inside_environment(exact.probe_points(poses, exact.gripper_ids))
             first = np.full(rows.size, -1)
             group = np.arange(rows.size)
             exact.stats = CheckStats()
-            exact._first_collisions(poses, exact.gripper_ids, group, first, group, False, inside, allowed_links=open_[rows])
+            exact.narrow_first_collisions(poses, exact.gripper_ids, group, first, group, False, inside, allowed_links=open_[rows])
             self._add_exact_stats()
             result[index] = first >= 0
         return result
@@ -369,14 +369,14 @@ class FastCollisionChecker:
                 continue
             t0 = time.perf_counter()
             with torch.no_grad():
-                poses = exact._poses(q_waypoints[begin + torch.as_tensor(rows, device=model.device)])
+                poses = exact.link_poses(q_waypoints[begin + torch.as_tensor(rows, device=model.device)])
             self.stats.fk_seconds += time.perf_counter() - t0
             inside = None
             if exact.probe_links_for_paths:
-                probes = exact._probe_points(poses[:, exact.probe_links_for_paths], exact.probe_links_for_paths)
-                inside = exact._inside_environment(probes)
+                probes = exact.probe_points(poses[:, exact.probe_links_for_paths], exact.probe_links_for_paths)
+                inside = exact.inside_environment(probes)
             exact.stats = CheckStats()
-            exact._first_collisions(poses, list(range(len(self.links))), path_index[begin + rows], first, offset, True,
+            exact.narrow_first_collisions(poses, list(range(len(self.links))), path_index[begin + rows], first, offset, True,
                                     inside, allowed_links=env_open[rows], allowed_pairs=pair_open[rows],
                                     row_ids=begin + rows)
             self._add_exact_stats()

@@ -36,9 +36,9 @@ def test_motion_bounds_hold_for_sampled_segments(model):
     for i, geometry in enumerate(checker.geometry):
         v = np.asarray(geometry.hull.vertices)
         bound = (np.abs((q1 - q0).numpy()) * R[i]).sum(axis=1)  # [n]
-        start = checker._poses(q0)[:, i]
+        start = checker.link_poses(q0)[:, i]
         for t in ts:
-            pose = checker._poses(q0 + t * (q1 - q0))[:, i]
+            pose = checker.link_poses(q0 + t * (q1 - q0))[:, i]
             moved = np.linalg.norm((v @ pose[:, :3, :3].transpose(0, 2, 1) + pose[:, None, :3, 3])
                                    - (v @ start[:, :3, :3].transpose(0, 2, 1) + start[:, None, :3, 3]), axis=2).max(axis=1)
             assert (moved <= t.item() * bound + 1e-5).all(), checker.links[i]
@@ -97,3 +97,10 @@ def test_what_is_proven_holds_under_a_dense_check(model):
         assert exact.path_first_collision(dense) == -1
     certifier = SegmentCertifier(checker)
     assert certifier.R_pair.shape == (len(exact.self_pair_ids), model.dof)
+
+
+def test_both_checkers_satisfy_the_collision_checker_protocol(model):
+    from components.collision import CollisionChecker
+
+    exact = RobotCollisionChecker(model, [])
+    assert isinstance(exact, CollisionChecker) and isinstance(FastCollisionChecker(model, [], exact=exact), CollisionChecker)
