@@ -63,6 +63,11 @@ class CertifyResult:
 def motion_bounds(checker) -> np.ndarray:
     """R [L, dof]: metres a point of each collision link moves per radian of each arm joint, at most."""
     model, exact = checker.model, getattr(checker, "exact", checker)
+    if any(getattr(model, "_tcp_prismatic", [])):
+        # a sliding joint moves distal points by |dq| and changes the reach of the joints before it: these
+        # bounds assume revolute joints only
+        raise NotImplementedError("planner.continuous: the motion bounds assume revolute arm joints; this robot has "
+                                  "a prismatic one (set planner.continuous=false)")
     with torch.no_grad():
         _, _, origins = model._joint_frames(model.q_start[None], True)
         poses = exact.link_poses(model.q_start[None])[0]  # [L, 4, 4]
