@@ -316,8 +316,8 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     label differs from plan_check's is scene-dependent: only the rest of the scene decides it. The
     reference label is also a baseline prediction (the scene-blind oracle). depth_snap plans on the depth
     image, which has no object-alone version: it gets the snap planner's reference (same step). The
-    exact checker runs here whatever `collision` says (the fast one gives the same labels, and its distance
-    field does not pay for itself on one object's few proposals)."""
+    exact checker runs here whatever `collision` says (the fast one gives the same labels); the fast one's
+    bounds only stand in front of the continuous-time proof's exact distances."""
     from components.collision import RobotCollisionChecker
     from components.planning import prune_gripper
 
@@ -343,6 +343,12 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         rows = np.flatnonzero(owner == i)
         checker = RobotCollisionChecker(model, reference_parts + [object_meshes[int(i)]])
         pruned = prune_gripper(checker, poses[rows])
+        if name == "snap" and planner.get("continuous", True):
+            # the continuous-time proof needs the sphere / distance-field bounds in front of FCL distances
+            # (exact distances alone cost ~30 s a scene); the labels are the same either way
+            from components.collision.fast import FastCollisionChecker
+
+            checker = FastCollisionChecker(model, checker.environment, exact=checker)
         subset = None if candidates is None else (candidates[0][rows], candidates[1][rows])
         result, _ = _checker_labels(name, planner, checker, q_start, q[rows], ok[rows], pruned, subset)
         reachable[rows], reason[rows] = result.reachable, result.reason
