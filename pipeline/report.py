@@ -191,6 +191,10 @@ def _verdict(row: dict, rows: list[dict] | None = None) -> str:
     checks = baseline_checks(row, rows)
     failed = [what for what, ok in checks if ok is False]
     unmeasured = [what for what, ok in checks if ok is None]
+    # a claim stands only if it stands in every replicate of the same setting (+train.replicate)
+    for other in replicates_of(row, rows):
+        failed += [f"{what} in replicate {other.get('replicate', 0)}"
+                   for what, ok in baseline_checks(other, rows) if ok is False]
     if not failed and not unmeasured:
         return text + "; holds against its baselines" if beats is not None else "holds against its baselines"
     parts = []
@@ -201,6 +205,14 @@ def _verdict(row: dict, rows: list[dict] | None = None) -> str:
     if beats:
         text = "beats the seed's figures only"
     return f"{text} ({'; '.join(parts)})"
+
+
+def replicates_of(row: dict, rows: list[dict]) -> list[dict]:
+    """The other replicates of `row`'s setting (same experiment, noise, model, scenes and epochs)."""
+    return [r for r in rows if r is not row and r.get("replicate", 0) != row.get("replicate", 0)
+            and r.get("base", r["experiment"]) == row.get("base", row["experiment"]) and r["noise"] == row["noise"]
+            and r.get("variant") == row.get("variant") and r.get("network") == row.get("network")
+            and r.get("scenes") == row.get("scenes") and r.get("epochs") == row.get("epochs")]
 
 
 def _model_name(row: dict) -> str:
@@ -589,7 +601,9 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
     lines += main_table(rows)
     lines += ["", f"A verdict \"beats the seed\" stands only where the full model also beats its context-free and its "
               f"depth-blanked baseline on the scene-dependent test proposals and clears the majority class by "
-              f"{MAJORITY_MARGIN:.0f} points; otherwise the verdict says which of these fails or was not measured. "
+              f"{MAJORITY_MARGIN:.0f} points, in every replicate of the setting where there are several "
+              f"(`+train.replicate`); otherwise the verdict says which of these fails or was not measured. A verdict "
+              f"of a single run can flip in a replicate: see the run-to-run spread below. "
               "Label noise: the share of test proposals whose label disagrees with the majority of their "
               "neighbouring proposals (plan_check's `label_noise`). Majority: always predicting the training set's "
               "majority class.", "", "Protocol differences from the seed:", "", *protocol_notes(rows), ""]

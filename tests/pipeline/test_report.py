@@ -69,7 +69,7 @@ def test_replicates_pair_with_their_own_baselines_and_show_their_spread():
 
     rows = [rep("fcn_pixel", 0.92, 0.85, 0), rep("blind", 0.90, 0.80, 0), rep("context_free", 0.91, 0.50, 0),
             rep("fcn_pixel", 0.88, 0.78, 1), rep("blind", 0.89, 0.82, 1), rep("context_free", 0.90, 0.52, 1)]
-    assert "holds against its baselines" in _verdict(rows[0], rows)
+    assert "holds against its baselines" in _verdict(rows[0], rows[:3])
     assert "fails" in _verdict(rows[3], rows) and "78.0 vs 82.0" in _verdict(rows[3], rows)  # its own replicate's blind
     table = "\n".join(spread_table(rows))
     assert "| 2 | 92.0 / 88.0; 90.0, 4.0 |" in table  # the full model: each, mean and range
@@ -97,3 +97,16 @@ def test_blocked_by_the_scene_is_balanced(tmp_path):
     always = store.write("evaluate", "a", StageOutput({"proposals/p": np.ones(6, np.float32), "proposals/reachable":
                                                        reachable, "proposals/reference": reference}), {"stage": "evaluate"})
     assert blocking_metrics([{"stage": "evaluate", "path": str(always)}])["balanced_accuracy"] == 0.5
+
+
+def test_a_verdict_must_hold_in_every_replicate():
+    from pipeline.report import _verdict
+
+    def rep(variant, accuracy, dependent, replicate):
+        return {**_variant_row(variant, accuracy, dependent), "replicate": replicate}
+
+    rows = [rep("fcn_pixel", 0.92, 0.85, 0), rep("blind", 0.90, 0.80, 0), rep("context_free", 0.91, 0.50, 0),
+            rep("fcn_pixel", 0.88, 0.78, 1), rep("blind", 0.89, 0.82, 1), rep("context_free", 0.90, 0.52, 1)]
+    text = _verdict(rows[0], rows)  # holds in replicate 0, not in replicate 1
+    assert "fails" in text and "in replicate 1" in text
+    assert "holds against its baselines" in _verdict(rows[0], rows[:3])  # alone, it would stand
