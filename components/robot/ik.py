@@ -229,7 +229,10 @@ def _judge(model: RobotModel, t_rot: Tensor, t_pos: Tensor, q: Tensor, params: I
 
 
 def _as_targets(model: RobotModel, targets) -> Tensor:
-    targets = torch.as_tensor(np.asarray(targets) if not torch.is_tensor(targets) else targets)
+    if not torch.is_tensor(targets):
+        targets = np.asarray(targets)
+        # a store's arrays are read-only (shared between tasks): torch must not alias them
+        targets = torch.from_numpy(targets if targets.flags.writeable else targets.copy())
     targets = targets.to(device=model.device, dtype=model.dtype)
     if targets.dim() != 3 or targets.shape[1:] != (4, 4):
         raise ValueError(f"IK targets must be [m, 4, 4], got {tuple(targets.shape)}")
