@@ -590,6 +590,14 @@ def protocol_notes(rows: list[dict]) -> list[str]:
     return out
 
 
+def _section(title: str, intro: str | None, table: list[str]) -> list[str]:
+    """A report section: its heading, an optional paragraph and a table, or nothing when the table has no
+    rows (a header and its rule line only)."""
+    if len(table) <= 2:
+        return []
+    return [f"## {title}", "", *([intro, ""] if intro else []), *table, ""]
+
+
 def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list[str]) -> str:
     rows = sorted(rows, key=_sort_key)
     lines = ["# Results", "",
@@ -622,23 +630,19 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
                   "their own object alone, the balanced accuracy (mean of the recall on those the scene leaves "
                   "reachable and the specificity on those it blocks; 50 for any constant prediction).",
                   "", *image, ""]
-    reasons = reason_table(rows)
-    if len(reasons) > 2:
-        lines += ["## Accuracy by label reason (%)", "", *reasons, ""]
-    calibration = calibration_table(rows)
-    if len(calibration) > 2:
-        lines += ["## Safety calibrated on unseen objects", "",
-                  "The validation scenes (objects apart from the train and test objects) choose the lowest threshold "
-                  "whose validation safety holds at the target, predicting at least the stated number of proposals, "
-                  "with the Wilson lower bound of that safety at the target; the test scenes show what it reaches.",
-                  "", *calibration, ""]
-    spread = spread_table(rows)
-    if len(spread) > 2:
-        lines += ["## Run-to-run spread", "",
-                  "The same setting trained again from another initialisation and batch order (`+train.replicate=N`; "
-                  "same scenes and labels). Image gain: full minus blanked accuracy, each replicate against its own "
-                  "blanked twin; context gain: full minus context-free accuracy on the scene-dependent proposals. A "
-                  "gain smaller than the range of the replicates is not a finding.", "", *spread, ""]
+    lines += _section("Accuracy by label reason (%)", None, reason_table(rows))
+    lines += _section(
+        "Safety calibrated on unseen objects",
+        "The validation scenes (objects apart from the train and test objects) choose the lowest threshold "
+        "whose validation safety holds at the target, predicting at least the stated number of proposals, "
+        "with the Wilson lower bound of that safety at the target; the test scenes show what it reaches.",
+        calibration_table(rows))
+    lines += _section(
+        "Run-to-run spread",
+        "The same setting trained again from another initialisation and batch order (`+train.replicate=N`; "
+        "same scenes and labels). Image gain: full minus blanked accuracy, each replicate against its own "
+        "blanked twin; context gain: full minus context-free accuracy on the scene-dependent proposals. A "
+        "gain smaller than the range of the replicates is not a finding.", spread_table(rows))
     lines += learning_curve_section(rows, out, figures_dir)
     remarks = notes(rows)
     if remarks:

@@ -3,14 +3,9 @@ from __future__ import annotations
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from pipeline.execute import _preload
+
 PRELOAD_PLUGIN = "reachfcn-preload"
-
-
-def _preload(stage_names: tuple[str, ...]) -> float:
-    import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
-    from pipeline.stage import preload
-
-    return preload(stage_names)
 
 
 class PreloadPlugin(WorkerPlugin):

@@ -38,13 +38,11 @@ import torch
 
 from components.collision.geometry import collide, fcl_transform
 
-DEBUG = False
 PROVEN, BETWEEN_WAYPOINTS, UNPROVEN = 1, 2, 3  # the plan_check artifact's `continuous` codes (0: not a free path)
 
 
 @dataclass(frozen=True)
 class ContinuousParams:
-    enabled: bool = True
     sphere_depth: int = 0  # bisection levels that use the sphere bounds only (then exact distances)
     max_depth: int = 8  # bisection levels in all: 2^8 sub-segments of a waypoint step before "unproven"
 
@@ -281,19 +279,19 @@ class SegmentCertifier:
         # The refinement items: (segment, kind, entity) with the bounds at the two ends.
         s_env, l_env = (x.cpu().numpy() for x in torch.nonzero(env_open, as_tuple=True))
         s_pair, p_pair = (x.cpu().numpy() for x in torch.nonzero(pair_open, as_tuple=True))
-        items_s = np.concatenate([s_env, s_pair])
+        item_seg = seg[np.concatenate([s_env, s_pair])]  # each item's segment start waypoint
         kind = np.concatenate([np.zeros(len(s_env), np.int64), np.ones(len(s_pair), np.int64)])
         entity = np.concatenate([l_env, p_pair])
-        lo_q = q_all[seg[items_s]].cpu().double().numpy() if items_s.size else np.zeros((0, q_all.shape[1]))
-        hi_q = q_all[seg[items_s] + 1].cpu().double().numpy() if items_s.size else lo_q
+        lo_q = q_all[item_seg].cpu().double().numpy() if item_seg.size else np.zeros((0, q_all.shape[1]))
+        hi_q = q_all[item_seg + 1].cpu().double().numpy() if item_seg.size else lo_q
         take = lambda bounds, rows, cols: bounds[rows, cols].cpu().double().numpy()  # noqa: E731
-        lb0 = np.concatenate([take(env_lb, seg[s_env], l_env), take(pair_lb, seg[s_pair], p_pair)]) if items_s.size \
+        lb0 = np.concatenate([take(env_lb, seg[s_env], l_env), take(pair_lb, seg[s_pair], p_pair)]) if item_seg.size \
             else np.zeros(0)
         lb1 = np.concatenate([take(env_lb, seg[s_env] + 1, l_env), take(pair_lb, seg[s_pair] + 1, p_pair)]) \
-            if items_s.size else np.zeros(0)
+            if item_seg.size else np.zeros(0)
         R = self.R.cpu().double().numpy()
-        owner = path_index[seg[items_s]]
-        seg_end = seg[items_s] + 1 - start_of[owner]  # the segment's end waypoint, index within its path
+        owner = path_index[item_seg]
+        seg_end = item_seg + 1 - start_of[owner]  # the segment's end waypoint, index within its path
         if self.fast is not None and self.has_env and (kind == 0).any():  # the links' own spheres at both ends
             e = np.nonzero(kind == 0)[0]
             with torch.no_grad():
@@ -309,8 +307,8 @@ class SegmentCertifier:
                 first[path] = end if first[path] < 0 else min(first[path], end)
 
         depth = 0
-        exact_done = np.zeros(len(items_s), dtype=bool)  # the item's end bounds are exact distances
-        while items_s.size:
+        exact_done = np.zeros(len(kind), dtype=bool)  # the item's end bounds are exact distances
+        while kind.size:
             motion = self._motion(lo_q, hi_q, R, kind, entity)
             # an entity that does not move along the sub-segment is as the discrete check found it: free
             proven = (lb0 + lb1 > motion + 2 * self.margin) | (motion == 0)
@@ -322,14 +320,10 @@ class SegmentCertifier:
                 lb0[idx], lb1[idx], exact_done[idx] = new0, new1, True
                 proven[idx] = (new0 + new1 > motion[idx] + 2 * self.margin)
             keep = ~proven & (code[owner] != BETWEEN_WAYPOINTS)
-            if DEBUG:
-                import collections
-                print("depth", depth, "open", int(keep.sum()), "exact", int(exact_done.sum()),
-                      collections.Counter(zip(kind[keep].tolist(), entity[keep].tolist())).most_common(6))
             if not keep.any():
                 break
             lo_q, hi_q, lb0, lb1, exact_done = lo_q[keep], hi_q[keep], lb0[keep], lb1[keep], exact_done[keep]
-            items_s, kind, entity, owner, seg_end = items_s[keep], kind[keep], entity[keep], owner[keep], seg_end[keep]
+            kind, entity, owner, seg_end = kind[keep], entity[keep], owner[keep], seg_end[keep]
             if depth >= self.params.max_depth:
                 mark(owner, seg_end, UNPROVEN)
                 break
@@ -346,8 +340,8 @@ class SegmentCertifier:
             live = ~touching & (code[owner] != BETWEEN_WAYPOINTS)
             lo_q, hi_q = np.concatenate([lo_q[live], mid[live]]), np.concatenate([mid[live], hi_q[live]])
             lb0, lb1 = np.concatenate([lb0[live], lbm[live]]), np.concatenate([lbm[live], lb1[live]])
-            items_s, kind, entity, owner, seg_end, exact_done = (
-                np.concatenate([x[live], x[live]]) for x in (items_s, kind, entity, owner, seg_end, exact_done))
+            kind, entity, owner, seg_end, exact_done = (
+                np.concatenate([x[live], x[live]]) for x in (kind, entity, owner, seg_end, exact_done))
             depth += 1
         result.counts = {"proven": int((code == PROVEN).sum()), "between_waypoints": int((code == BETWEEN_WAYPOINTS).sum()),
                          "unproven": int((code == UNPROVEN).sum())}

@@ -99,7 +99,7 @@ def snap_plan_check(checker: RobotCollisionChecker, q_start, q, ik_ok, gripper_i
     if params.continuous:
         from components.collision.continuous import PROVEN, ContinuousParams, SegmentCertifier
 
-        certifier = SegmentCertifier(checker, ContinuousParams(True, params.continuous_sphere_depth,
+        certifier = SegmentCertifier(checker, ContinuousParams(params.continuous_sphere_depth,
                                                                params.continuous_max_depth))
         continuous = np.zeros(m, dtype=np.uint8)
         continuous_stats = {"n_segments": 0, "n_bisections": 0, "n_exact_distances": 0, "seconds": 0.0}
