@@ -94,14 +94,15 @@ class SegmentCertifier:
         self.exact = getattr(checker, "exact", checker)
         self.fast = checker if hasattr(checker, "field") else None
         self.model = checker.model
-        self.R = torch.as_tensor(motion_bounds(checker), device=self.model.device, dtype=self.model.dtype)  # [L, dof]
+        bounds = motion_bounds(checker)  # [L, dof]
+        self.R = torch.as_tensor(bounds, device=self.model.device, dtype=self.model.dtype)
         self.margin = float(self.fast.params.margin) if self.fast is not None else 1e-4
         pairs = self.exact.self_pair_ids
         self.pair_a = np.array([a for a, _ in pairs], dtype=np.int64)
         self.pair_b = np.array([b for _, b in pairs], dtype=np.int64)
         # A pair's distance changes only by the motion of the distal link relative to the proximal one:
         # the joints between them, with the distal link's reach from each (R rows, restricted).
-        bounds, attach = motion_bounds(checker), np.asarray(self.model._link_attach)
+        attach = np.asarray(self.model._link_attach)
         pair_bounds = np.zeros((len(pairs), bounds.shape[1]))
         for p, (a, b) in enumerate(pairs):
             if attach[a] > attach[b]:
