@@ -399,7 +399,7 @@ def _stack(inputs: dict, prefix: str):
 
 
 MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidden", "proposal_pixels",
-                           "point_features")
+                           "point_features", "scan_channels", "scan_spread")
 
 
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):

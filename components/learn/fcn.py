@@ -34,6 +34,17 @@ swamp the statistics and crush the proposals' own spread (sigma varies by millim
 a whole-image 1x1 MLP trained like the FCN reached 70.9% on tabletop_mugs, the same MLP on the proposal
 pixels 89.8%. Pixels off-proposal get logit 0; the loss and every metric read proposal pixels only.
 
+scan_channels S > 0 (vgg16_fcn with pixel_path and proposal_pixels): a directional-context path beside
+the FCN's. Two 3x3 convolutions at full resolution give S local features per pixel; four cumulative-max
+scans carry each feature along the image's rows and columns (down, up, left, right: for every pixel the
+strongest response on the way to each image edge, after a +-`scan_spread` column/row widening), and the
+head reads the local features and the four scans at each proposal pixel. An arm that reaches a target
+sweeps the space between the robot and it, and with a camera rigid on the robot that space lies on one
+side of the target's pixel: a scan answers "is there something tall between this pixel and the image's
+robot side?" in one layer, where the FCN has to learn it through five pools from few labels. The scans run
+in all four directions, so no camera placement is assumed (the idea of the Inside-Outside Net's four
+directional recurrent passes, Bell et al. 2016, with a max in place of the recurrence).
+
 point_features (both): two channels appended to the input, (u' - 1/2) d and (v' - 1/2) d from the depth d
 (channel 0) and the pixel channels u', v' (1, 2: (u + 0.5) / W, (v + 0.5) / H). With the principal point
 at the image centre, a pixel's camera-frame point is linear in (those two, d), so the first layer can
@@ -70,7 +81,7 @@ class VGG16FCN(nn.Module):
 
     def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
                  pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3,
-                 point_features: bool = False):
+                 point_features: bool = False, scan_channels: int = 0, scan_spread: int = 2):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
@@ -88,6 +99,11 @@ class VGG16FCN(nn.Module):
         self.proposal_pixels = bool(proposal_pixels)
         self.proposal_channel = int(proposal_channel)
         self.point_features = bool(point_features)
+        self.scan_channels, self.scan_spread = int(scan_channels), int(scan_spread)
+        if self.scan_channels < 0 or self.scan_spread < 0:
+            raise ValueError(f"scan_channels and scan_spread must be >= 0, got {scan_channels}, {scan_spread}")
+        if self.scan_channels and not (self.pixel_path and self.proposal_pixels):
+            raise ValueError("scan_channels > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
         features = self.in_channels + (2 if self.point_features else 0)
         if self.proposal_pixels and not self.pixel_path:
             raise ValueError("proposal_pixels needs pixel_path=True")
@@ -121,7 +137,13 @@ class VGG16FCN(nn.Module):
         if self.pixel_path and self.proposal_pixels:
             h = self.pixel_hidden
             self.pixel = proposal_mlp(features, h, 2)
-            self.head = nn.Sequential(nn.Linear(h + k, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h), nn.Linear(h, 1))
+            scan = self.scan_channels
+            if scan:
+                self.scan_local = nn.Sequential(
+                    nn.Conv2d(features, scan, 3, padding=1), nn.ReLU(inplace=True), nn.BatchNorm2d(scan),
+                    nn.Conv2d(scan, scan, 3, padding=1), nn.ReLU(inplace=True), nn.BatchNorm2d(scan))
+            self.head = nn.Sequential(nn.Linear(h + k + 5 * scan, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h),
+                                      nn.Linear(h, 1))
         elif self.pixel_path:
             h = self.pixel_hidden
             self.pixel = nn.Sequential(nn.Conv2d(features, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
@@ -149,6 +171,8 @@ class VGG16FCN(nn.Module):
         config = {"in_channels": self.in_channels, "width": self.width}
         if self.pixel_path:  # the seed's layout keeps its two-key config
             config.update(context_channels=self.context_channels, pixel_path=True, pixel_hidden=self.pixel_hidden)
+        if self.scan_channels:  # absent when off: older configs hold
+            config.update(scan_channels=self.scan_channels, scan_spread=self.scan_spread)
         return {**config, **input_options_config(self)}
 
     def forward(self, x: Tensor) -> Tensor:
@@ -156,6 +180,7 @@ class VGG16FCN(nn.Module):
         x = prepared_input(self, x)  # [B, C (+ 2), H, W]
         raw = x
         x = self.input_norm(x)  # [B, C, H, W]
+        scans = directional_scans(self.scan_local(x), self.scan_spread) if self.scan_channels else None  # [B, 5S, H, W]
         pixel = self.pixel(x) if self.pixel_path and not self.proposal_pixels else None  # [B, hidden, H, W]
         # Pad after normalising so the padding is 0 = the channel mean, i.e. an uninformative value.
         pad_h, pad_w = (-h) % TOTAL_STRIDE, (-w) % TOTAL_STRIDE
@@ -177,6 +202,8 @@ class VGG16FCN(nn.Module):
             mask = raw[:, self.proposal_channel] >= 0  # [B, H, W]
             rows = _gather(raw, mask)  # [P, C]
             context = _gather(score, mask)  # [P, K]
+            if scans is not None:
+                context = torch.cat([context, _gather(scans, mask)], dim=1)  # [P, K + 5S]
             return _scatter(lambda: self.head(torch.cat([self.pixel(rows), context], dim=1)), mask, rows, self.training,
                             anchor=score)
         if pixel is None:
@@ -263,6 +290,36 @@ def proposal_mlp(in_channels: int, hidden: int, layers: int) -> nn.Sequential:
         body += [nn.Linear(c_in, hidden), nn.ReLU(inplace=True), nn.BatchNorm1d(hidden)]
         c_in = hidden
     return nn.Sequential(*body)
+
+
+def directional_scans(local: Tensor, spread: int) -> Tensor:
+    """local [B, S, H, W] -> [B, 5 S, H, W]: the local features, then for each of the four directions (down,
+    up, right, left) the running maximum of the features from the pixel to that image edge, taken over a
+    band of +-spread columns (rows for the left/right scans) around it.
+
+    The running maximum is a Hillis-Steele scan (ceil(log2 n) shifted maxima) rather than torch.cummax,
+    whose backward scatters and has no deterministic CUDA version; max has a plain gradient."""
+    if spread:
+        band_v = F.max_pool2d(local, (1, 2 * spread + 1), stride=1, padding=(0, spread))  # widened along u
+        band_u = F.max_pool2d(local, (2 * spread + 1, 1), stride=1, padding=(spread, 0))  # widened along v
+    else:
+        band_v = band_u = local
+    return torch.cat([local, _running_max(band_v, -2, True), _running_max(band_v, -2, False),
+                      _running_max(band_u, -1, True), _running_max(band_u, -1, False)], dim=1)
+
+
+def _running_max(x: Tensor, dim: int, towards_end: bool) -> Tensor:
+    """out[..., i, ...] = max of x over indices i..n-1 along dim (towards_end) or 0..i (not)."""
+    n = x.shape[dim]
+    shift = 1
+    while shift < n:
+        if towards_end:  # pull values from index i + shift
+            moved = torch.cat([x.narrow(dim, shift, n - shift), x.narrow(dim, n - 1, 1).expand_as(x.narrow(dim, 0, shift))], dim=dim)
+        else:  # from i - shift
+            moved = torch.cat([x.narrow(dim, 0, 1).expand_as(x.narrow(dim, 0, shift)), x.narrow(dim, 0, n - shift)], dim=dim)
+        x = torch.maximum(x, moved)
+        shift *= 2
+    return x
 
 
 def _gather(x: Tensor, mask: Tensor) -> Tensor:

@@ -19,6 +19,8 @@ class TrainParams:
     pixel_hidden: int = 64  # width of the pixel path (vgg16_fcn) or of the MLP (pixel_mlp)
     proposal_pixels: bool = False  # the per-pixel layers over proposal pixels only (their BatchNorms too)
     point_features: bool = False  # append (u' - 1/2) depth and (v' - 1/2) depth to the inputs
+    scan_channels: int = 0  # vgg16_fcn with the pixel path on proposal pixels: directional-scan context (0 = off)
+    scan_spread: int = 2  # the scans' band: +- this many pixels across the scan direction
     max_epochs: int = 30
     batch_size: int = 5
     lr: float = 0.01
@@ -48,6 +50,12 @@ class TrainParams:
             raise ValueError(f"gamma must be >= 0, got {self.gamma}")
         if self.num_threads is not None and self.num_threads < 1:
             raise ValueError(f"num_threads must be >= 1 or None, got {self.num_threads}")
+        if self.scan_channels < 0 or self.scan_spread < 0:
+            raise ValueError(f"model.scan_channels and model.scan_spread must be >= 0, got "
+                             f"{self.scan_channels}, {self.scan_spread}")
+        if self.scan_channels and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
+            raise ValueError("model.scan_channels > 0 needs arch vgg16_fcn with model.pixel_path=true and "
+                             "model.proposal_pixels=true (model=fcn_pixel)")
         if self.arch == "vgg16_fcn" and not self.pixel_path and (self.context_channels != 1 or self.proposal_pixels):
             raise ValueError("model.context_channels > 1 and model.proposal_pixels need model.pixel_path=true")
 
@@ -68,7 +76,8 @@ class TrainParams:
         return dataclasses.asdict(self)
 
 
-_INT_FIELDS = {"max_epochs", "batch_size", "seed", "context_channels", "pixel_hidden"}
+_INT_FIELDS = {"max_epochs", "batch_size", "seed", "context_channels", "pixel_hidden", "scan_channels",
+               "scan_spread"}
 _FLOAT_FIELDS = {"width", "lr", "momentum", "weight_decay", "alpha", "gamma"}
 
 

@@ -164,6 +164,8 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
         config.update(context_channels=params.context_channels, pixel_path=True, pixel_hidden=params.pixel_hidden)
         if params.proposal_pixels:
             config["proposal_pixels"] = True
+        if params.scan_channels:
+            config.update(scan_channels=params.scan_channels, scan_spread=params.scan_spread)
     if params.point_features:
         config["point_features"] = True
     return config

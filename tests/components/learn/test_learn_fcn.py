@@ -156,3 +156,43 @@ def test_point_features_are_the_camera_frame_products():
         x = torch.randn(2, 8, 32, 32)
         x[:, 3] = torch.where(torch.rand(2, 32, 32) < 0.1, 1.0, -1.0)
         assert model(x).shape == (2, 1, 32, 32) and build_model(model.config()).config() == model.config()
+
+
+@pytest.mark.parametrize("dim, towards_end", [(-2, True), (-2, False), (-1, True), (-1, False)])
+def test_running_max_is_the_cumulative_max_towards_an_edge(dim, towards_end):
+    from components.learn.fcn import _running_max
+
+    x = torch.randn(2, 3, 7, 9)
+    flip = [dim] if towards_end else []
+    expected = torch.flip(torch.cummax(torch.flip(x, flip), dim).values, flip)
+    assert torch.equal(_running_max(x, dim, towards_end), expected)
+
+
+def test_directional_scans_see_along_their_rows_and_columns_only():
+    from components.learn.fcn import directional_scans
+
+    local = torch.zeros(1, 1, 20, 20)
+    local[0, 0, 15, 10] = 1.0  # one response, below-centre
+    scans = directional_scans(local, spread=1)  # [1, 5, 20, 20]: local, down, up, right, left
+    down, up = scans[0, 1], scans[0, 2]
+    assert down[5, 10] == 1 and down[5, 11] == 1 and down[5, 12] == 0  # above it, within +-1 column
+    assert down[16, 10] == 0 and up[16, 10] == 1 and up[5, 10] == 0
+    right, left = scans[0, 3], scans[0, 4]
+    assert right[15, 3] == 1 and right[14, 3] == 1 and right[12, 3] == 0 and left[15, 3] == 0
+
+
+def test_scan_context_reaches_a_proposal_from_far_along_its_column_and_is_configurable():
+    from components.learn.fcn import build_model
+
+    torch.manual_seed(0)
+    config = {"in_channels": 8, "width": 0.125, "pixel_path": True, "context_channels": 2, "pixel_hidden": 8,
+              "proposal_pixels": True, "scan_channels": 4, "scan_spread": 1}
+    model = build_model(config)
+    x = torch.randn(2, 8, 64, 64)
+    x[:, 3] = -1.0
+    x[:, 3, 2:4, 30:34] = 0.5  # proposals near the top edge
+    model(x).sum().backward()
+    assert all(p.grad is not None for p in model.scan_local.parameters())
+    assert build_model(model.config()).config() == model.config() and model.config()["scan_channels"] == 4
+    with pytest.raises(ValueError, match="scan_channels"):
+        build_model({"in_channels": 8, "width": 0.125, "pixel_path": True, "scan_channels": 4})
