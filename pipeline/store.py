@@ -104,27 +104,33 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
     """The artifact's bytes, written into a local folder (the same for local and remote stores)."""
     group = zarr.open_group(store=path, mode="w", zarr_format=3)
     checksums = {}
+    folders_made = {"": group}  # each sub-group opened once (require_group is a metadata round trip)
     for name in sorted(output.arrays):
         array = np.asarray(output.arrays[name])
         if array.dtype == object:
             raise TypeError(f"array {name!r} has dtype object: only plain numeric arrays are stored (no pickle)")
-        parent = group
         *folders, leaf = name.split("/")
-        for folder in folders:
-            parent = parent.require_group(folder)
+        parent = group
+        for depth in range(1, len(folders) + 1):
+            path_so_far = "/".join(folders[:depth])
+            if path_so_far not in folders_made:
+                folders_made[path_so_far] = parent.require_group(folders[depth - 1])
+            parent = folders_made[path_so_far]
         chunks = tuple(max(1, s) for s in array.shape) if array.ndim else ()
         dims = tuple(output.dims.get(name) or (f"{leaf}_dim{i}" for i in range(array.ndim)))
         if len(dims) != array.ndim:
             raise ValueError(f"array {name!r} has {array.ndim} dimensions but {len(dims)} names {dims}")
-        parent.create_array(leaf, shape=array.shape, dtype=array.dtype, chunks=chunks or None,
-                            fill_value=None, dimension_names=dims)[...] = array
+        # data= creates and fills the array in one call (the same bytes as create, then assign)
+        parent.create_array(leaf, data=array, chunks=chunks or None, fill_value=None, dimension_names=dims)
         checksums[name] = array_checksum(array)
     all_attrs = dict(attrs)
     all_attrs.update(output.attrs)
     all_attrs["store_format"] = STORE_FORMAT
     all_attrs["checksums"] = checksums
     # Attributes are plain JSON: round-trip now so a non-serialisable value fails before the rename.
-    group.attrs.update(json.loads(json.dumps(all_attrs, allow_nan=False)))
+    # One metadata write: `group.attrs.update` rewrites zarr.json once per key (~1.5 ms each, ~20 ms an
+    # artifact); update_attributes writes it once, with the same bytes.
+    group.update_attributes(json.loads(json.dumps(all_attrs, allow_nan=False)))
     # Every array's metadata in the group's zarr.json too: one read opens an artifact on an object store
     # (xarray.open_zarr, zarr.open_group). Zarr 3 warns that consolidation is not in its spec yet.
     zarr.consolidate_metadata(path, zarr_format=3)

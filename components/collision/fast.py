@@ -43,10 +43,10 @@ class FastParams:
     protrusion: float = 0.02  # metres a link's spheres may reach outside its hull (at most)
     protrusion_fraction: float = 0.3  # ... and at most this fraction of the link's smallest extent
     sphere_spacing: float = 0.004  # verification grid of the sphere fit (finer on thin links)
-    sdf_spacing: float = 0.01  # distance grid spacing
+    sdf_spacing: float = 0.015  # distance grid spacing (speed only: the exact checker decides every label)
     sdf_pad: float = 0.1
     sdf_band: float = 0.05
-    sample_edge: float = 0.003
+    sample_edge: float = 0.005
     margin: float = 1e-4
     chunk: int = 32768  # configurations per broad-phase batch (bounds memory)
     pair_table_step: float = 0.05  # radians between the nodes of the joint-space self-pair tables (0: none)
