@@ -35,15 +35,16 @@ a whole-image 1x1 MLP trained like the FCN reached 70.9% on tabletop_mugs, the s
 pixels 89.8%. Pixels off-proposal get logit 0; the loss and every metric read proposal pixels only.
 
 scan_channels S > 0 (vgg16_fcn with pixel_path and proposal_pixels): a directional-context path beside
-the FCN's. Two 3x3 convolutions at full resolution give S local features per pixel; four cumulative-max
-scans carry each feature along the image's rows and columns (down, up, left, right: for every pixel the
-strongest response on the way to each image edge, after a +-`scan_spread` column/row widening), and the
-head reads the local features and the four scans at each proposal pixel. An arm that reaches a target
-sweeps the space between the robot and it, and with a camera rigid on the robot that space lies on one
-side of the target's pixel: a scan answers "is there something tall between this pixel and the image's
-robot side?" in one layer, where the FCN has to learn it through five pools from few labels. The scans run
-in all four directions, so no camera placement is assumed (the idea of the Inside-Outside Net's four
-directional recurrent passes, Bell et al. 2016, with a max in place of the recurrence).
+the FCN's. A 1x1 convolution maps the backbone's stride-4 features (pool2) to S channels; four
+cumulative-max scans carry each of them along the rows and columns of that grid (down, up, right, left:
+for every cell the strongest response between it and each image edge, over a band of +-`scan_spread`
+cells across the scan), and the head reads the S features and the four scans of each proposal pixel's
+cell. An arm that reaches a target sweeps the space between the robot and it, and with a camera rigid on
+the robot that space lies on one side of the target's pixel: a scan answers "is there something tall
+between this pixel and the image's robot side?" in one layer, where the FCN has to learn it through
+five pools from few labels. The scans run in all four directions, so no camera placement is assumed (the
+idea of the Inside-Outside Net's four directional recurrent passes, Bell et al. 2016, with a max in place
+of the recurrence). On the stride-4 grid they cost ~1/16 of full-resolution scans.
 
 point_features (both): two channels appended to the input, (u' - 1/2) d and (v' - 1/2) d from the depth d
 (channel 0) and the pixel channels u', v' (1, 2: (u + 0.5) / W, (v + 0.5) / H). With the principal point
@@ -62,6 +63,7 @@ from components.learn.params import ARCHITECTURES
 VGG16_BLOCKS: tuple[tuple[int, int], ...] = ((2, 64), (2, 128), (3, 256), (3, 512), (3, 512))  # (n_convs, channels)
 TOTAL_STRIDE = 32  # five 2x2 pools
 MIN_CHANNELS = 4
+SCAN_STRIDE = 4  # the directional scans run on pool2's grid
 
 
 def scaled_channels(channels: int, width: float) -> int:
@@ -81,7 +83,7 @@ class VGG16FCN(nn.Module):
 
     def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
                  pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3,
-                 point_features: bool = False, scan_channels: int = 0, scan_spread: int = 2):
+                 point_features: bool = False, scan_channels: int = 0, scan_spread: int = 1):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
@@ -138,10 +140,9 @@ class VGG16FCN(nn.Module):
             h = self.pixel_hidden
             self.pixel = proposal_mlp(features, h, 2)
             scan = self.scan_channels
-            if scan:
-                self.scan_local = nn.Sequential(
-                    nn.Conv2d(features, scan, 3, padding=1), nn.ReLU(inplace=True), nn.BatchNorm2d(scan),
-                    nn.Conv2d(scan, scan, 3, padding=1), nn.ReLU(inplace=True), nn.BatchNorm2d(scan))
+            if scan:  # from pool2 (stride 4)
+                c2 = scaled_channels(VGG16_BLOCKS[1][1], self.width)
+                self.scan_local = nn.Sequential(nn.Conv2d(c2, scan, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(scan))
             self.head = nn.Sequential(nn.Linear(h + k + 5 * scan, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h),
                                       nn.Linear(h, 1))
         elif self.pixel_path:
@@ -180,7 +181,6 @@ class VGG16FCN(nn.Module):
         x = prepared_input(self, x)  # [B, C (+ 2), H, W]
         raw = x
         x = self.input_norm(x)  # [B, C, H, W]
-        scans = directional_scans(self.scan_local(x), self.scan_spread) if self.scan_channels else None  # [B, 5S, H, W]
         pixel = self.pixel(x) if self.pixel_path and not self.proposal_pixels else None  # [B, hidden, H, W]
         # Pad after normalising so the padding is 0 = the channel mean, i.e. an uninformative value.
         pad_h, pad_w = (-h) % TOTAL_STRIDE, (-w) % TOTAL_STRIDE
@@ -191,6 +191,10 @@ class VGG16FCN(nn.Module):
             x = block(x)
             pools.append(x)
         pool3, pool4, pool5 = pools[2:]  # strides 8, 16, 32
+        scans = None
+        if self.scan_channels:  # on the stride-4 cells that hold image pixels (not the padding)
+            cells = self.scan_local(pools[1])[..., :-(-h // SCAN_STRIDE), :-(-w // SCAN_STRIDE)]  # [B, S, h', w']
+            scans = directional_scans(cells, self.scan_spread)  # [B, 5S, h', w']
 
         score: Tensor = upsample_edge_clamped(self.up2_pool5, self.score_pool5(pool5), 2)  # [B, 1, Hp/16, Wp/16]
         score = upsample_edge_clamped(self.up2_pool4, score + self.score_pool4(pool4), 2)  # [B, 1, Hp/8, Wp/8]
@@ -202,8 +206,8 @@ class VGG16FCN(nn.Module):
             mask = raw[:, self.proposal_channel] >= 0  # [B, H, W]
             rows = _gather(raw, mask)  # [P, C]
             context = _gather(score, mask)  # [P, K]
-            if scans is not None:
-                context = torch.cat([context, _gather(scans, mask)], dim=1)  # [P, K + 5S]
+            if scans is not None:  # each proposal pixel reads its cell
+                context = torch.cat([context, _gather(_cells_to_pixels(scans, SCAN_STRIDE, h, w), mask)], dim=1)
             return _scatter(lambda: self.head(torch.cat([self.pixel(rows), context], dim=1)), mask, rows, self.training,
                             anchor=score)
         if pixel is None:
@@ -290,6 +294,14 @@ def proposal_mlp(in_channels: int, hidden: int, layers: int) -> nn.Sequential:
         body += [nn.Linear(c_in, hidden), nn.ReLU(inplace=True), nn.BatchNorm1d(hidden)]
         c_in = hidden
     return nn.Sequential(*body)
+
+
+def _cells_to_pixels(cells: Tensor, stride: int, h: int, w: int) -> Tensor:
+    """[B, C, h', w'] cell values -> [B, C, h, w], each pixel its cell's (nearest-neighbour upsampling by
+    expansion: its backward is a sum, deterministic on every device)."""
+    b, c, hc, wc = cells.shape
+    up = cells[:, :, :, None, :, None].expand(b, c, hc, stride, wc, stride).reshape(b, c, hc * stride, wc * stride)
+    return up[..., :h, :w]
 
 
 def directional_scans(local: Tensor, spread: int) -> Tensor:

@@ -20,7 +20,7 @@ class TrainParams:
     proposal_pixels: bool = False  # the per-pixel layers over proposal pixels only (their BatchNorms too)
     point_features: bool = False  # append (u' - 1/2) depth and (v' - 1/2) depth to the inputs
     scan_channels: int = 0  # vgg16_fcn with the pixel path on proposal pixels: directional-scan context (0 = off)
-    scan_spread: int = 2  # the scans' band: +- this many pixels across the scan direction
+    scan_spread: int = 1  # the scans' band: +- this many stride-4 cells across the scan direction
     max_epochs: int = 30
     batch_size: int = 5
     lr: float = 0.01

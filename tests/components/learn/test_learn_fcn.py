@@ -196,3 +196,12 @@ def test_scan_context_reaches_a_proposal_from_far_along_its_column_and_is_config
     assert build_model(model.config()).config() == model.config() and model.config()["scan_channels"] == 4
     with pytest.raises(ValueError, match="scan_channels"):
         build_model({"in_channels": 8, "width": 0.125, "pixel_path": True, "scan_channels": 4})
+
+
+def test_cells_to_pixels_gives_every_pixel_its_cell():
+    from components.learn.fcn import _cells_to_pixels
+
+    cells = torch.arange(6.0).reshape(1, 1, 2, 3)
+    pixels = _cells_to_pixels(cells, 4, 7, 10)  # an image that does not fill the last cells
+    assert pixels.shape == (1, 1, 7, 10)
+    assert pixels[0, 0, 3, 3] == 0 and pixels[0, 0, 4, 0] == 3 and pixels[0, 0, 6, 9] == 5
