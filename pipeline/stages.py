@@ -402,6 +402,20 @@ MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidd
                            "point_features", "scan_channels", "scan_spread")
 
 
+def keep_best_metric(train: dict, has_val: bool) -> str | None:
+    """`train.keep_best` checked: None (the last epoch's weights) or the validation metric that picks the epoch."""
+    from components.learn.params import BEST_METRICS
+
+    metric = train.get("keep_best")
+    if metric in (None, False):
+        return None
+    if metric not in BEST_METRICS:
+        raise ValueError(f"train.keep_best must be one of {', '.join(BEST_METRICS)} (or null), got {metric!r}")
+    if not has_val:
+        raise ValueError("train.keep_best needs validation scenes (scene.n_val > 0) to choose the epoch")
+    return str(metric)
+
+
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):
     """TrainParams from the train stage's config subtrees (model, train, loss); also the config check."""
     from components.learn.params import TrainParams
@@ -411,7 +425,7 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
     if unknown:
         raise ValueError(f"model: unknown key(s) {', '.join(map(repr, unknown))}")
     architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
-    train = {k: v for k, v in params["train"].items() if k != "replicate"}
+    train = {k: v for k, v in params["train"].items() if k not in ("replicate", "keep_best")}
     replicate = params["train"].get("replicate", 0)
     if isinstance(replicate, bool) or not isinstance(replicate, int) or replicate < 0:
         raise ValueError(f"train.replicate must be an integer >= 0, got {replicate!r}")
@@ -446,8 +460,11 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         seed_parts.append(int(params["train"]["replicate"]))
     train_params = train_params_from_config(params, seed=derive_seed(*seed_parts) % (2**31),
                                             num_threads=ctx.num_threads)
+    # `+train.keep_best=val_loss` (or val_accuracy, ...; absent by default, so default keys stay): the weights
+    # of the epoch best on the validation scenes rather than of the last epoch
+    keep_best = keep_best_metric(params["train"], has_val=val is not None)
     result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device, val=val,
-                       resume_dir=ctx.work_dir)
+                       resume_dir=ctx.work_dir, keep_best=keep_best is not None, best_metric=keep_best or "val_loss")
     blob = np.frombuffer(state_dict_to_bytes(result.state_dict, {"model_config": canonical_json(result.model_config)}),
                          dtype=np.uint8)
     history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)
@@ -456,6 +473,7 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
                                 "blank_depth": blank_depth, "checkpoint_format": "safetensors",
+                                **({"best_epoch": result.best_epoch, "best_metric": keep_best} if keep_best else {}),
                                 **_torch_runtime(ctx)})
 
 

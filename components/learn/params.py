@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 ARCHITECTURES = ("vgg16_fcn", "pixel_mlp")
+BEST_METRICS = ("val_loss", "val_accuracy", "val_safety", "val_recall")  # the loss lowest, the others highest
 
 
 @dataclass(frozen=True)

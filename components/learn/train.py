@@ -19,7 +19,7 @@ from torch import nn
 
 from components.learn.fcn import VGG16FCN, build_model  # noqa: F401  (build_model: re-exported for the predictor)
 from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
-from components.learn.params import TrainParams
+from components.learn.params import BEST_METRICS, TrainParams  # noqa: F401  (BEST_METRICS: re-exported)
 
 DEVICES = ("cpu", "cuda")
 log = logging.getLogger("components.learn.train")
@@ -171,7 +171,6 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
     return config
 
 
-BEST_METRICS = ("val_loss", "val_accuracy", "val_safety", "val_recall")  # the loss lowest, the others highest
 
 
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,

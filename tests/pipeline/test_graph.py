@@ -133,3 +133,14 @@ def test_bad_train_replicate_is_refused_naming_the_key():
 
     with pytest.raises(Exception, match="train.replicate"):
         validate_config(compose_config(["+experiment=smoke", "+train.replicate=-1"]))
+
+
+def test_train_keep_best_retrains_only_and_bad_values_are_named():
+    from pipeline.validate import validate_config
+
+    base = _keys([])
+    assert _changed(base, _keys(["+train.keep_best=val_loss"])) == ["evaluate", "train"]
+    with pytest.raises(Exception, match="train.keep_best must be one of val_loss"):
+        validate_config(compose_config(["+experiment=smoke", "+train.keep_best=loss"]))
+    with pytest.raises(Exception, match="train.keep_best needs validation scenes"):
+        validate_config(compose_config(["+experiment=smoke", "+train.keep_best=val_accuracy", "scene.n_val=0"]))
