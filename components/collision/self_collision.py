@@ -2,8 +2,13 @@
 
 Excluded: (1) adjacent pairs: a link and its nearest ancestor with collision geometry, and every pair
 inside a rigid group (links joined by fixed joints or by the finger joints, which are held at
-finger_opening: link7 / hand / fingers), since their relative pose never changes; (2) pairs that never
-collide in `n_samples` random in-limit configurations (seeded); (3) pairs that always collide there.
+finger_opening: link7 / hand / fingers), since their relative pose never changes or their hulls meet at
+the joint between them; (2) pairs that always collide in `n_samples` random in-limit configurations
+(seeded): hulls that overlap wherever the joints are (on the Panda these are all adjacent pairs too).
+Pairs never seen colliding in those samples are still checked: the samples do not prove that they
+cannot collide within the joint limits (MoveIt's "never" exclusion skips them without a proof). On the
+Panda that is 42 checked pairs instead of 22, at no measurable cost (the pair tables and bounding
+spheres clear them long before FCL) and with no label changed in 34 scenes (docs/benchmarks.md).
 The result is computed once per (URDF sha256, link hulls, finger opening, samples, seed) and kept in
 memory and in the disk cache (components/disk_cache.py): about a second otherwise, paid by every new
 worker process. `always` pairs also give the link connectivity the checker relies on.
@@ -24,14 +29,14 @@ from components.disk_cache import load_json, store_json
 
 Pair = tuple[str, str]
 _CACHE: dict[tuple, "SelfCollisionPairs"] = {}
-_KIND = "self-pairs-v1"
+_KIND = "self-pairs-v2"  # v2: pairs never seen colliding are checked
 
 
 @dataclass
 class SelfCollisionPairs:
     checked: list[Pair]  # the pairs self-collision tests
     adjacent: list[Pair]
-    never: list[Pair]
+    never: list[Pair]  # never seen colliding in the samples (checked all the same)
     always: list[Pair]
     n_samples: int
     seed: int
@@ -117,7 +122,7 @@ def compute_self_collision_pairs(model, geometry: dict[str, LinkGeometry], n_sam
     adjacent = adjacent_pairs(model)
     never = sorted(p for p, h in counts.items() if h == 0 and p not in adjacent)
     always = sorted(p for p, h in counts.items() if h == n_samples)
-    excluded = set(adjacent) | set(never) | set(always)
+    excluded = set(adjacent) | set(always)  # `never` pairs stay checked: unseen is not impossible
     checked = sorted(p for p in counts if p not in excluded)
     result = SelfCollisionPairs(checked, adjacent, never, always, n_samples, seed, time.perf_counter() - started, counts)
     _CACHE[key] = result

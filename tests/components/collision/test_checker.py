@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pybullet as pb
 import pytest
@@ -87,6 +89,11 @@ def test_pairs_exclude_adjacent_and_rigid(model):
                  ("panda_leftfinger", "panda_link7"), ("panda_link0", "panda_link1")]:
         assert tuple(sorted(pair)) not in checked
     assert ("panda_hand", "panda_link0") in checked and checker.self_pairs.seconds < 10
+    # a pair never seen colliding in the samples is not proven free: it is checked like any other
+    pairs = checker.self_pairs
+    assert pairs.never and set(pairs.never) <= checked
+    every = {tuple(sorted(p)) for p in itertools.combinations(checker.links, 2)}
+    assert checked == every - set(pairs.adjacent) - set(pairs.always)
 
 
 def test_agreement_with_pybullet_near_a_box(model):
