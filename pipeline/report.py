@@ -421,8 +421,8 @@ def image_table(rows: list[dict]) -> list[str]:
     lines = ["| experiment | model | noise | train scenes, epochs | scene-dependent test proposals | accuracy: all / scene-dep. / rest | "
              "context-free: all / scene-dep. | blanked: all / scene-dep. | context gain (scene-dep.) | "
              "image gain: all / scene-dep. | scene-blind oracle acc | majority acc | blocked by the scene? balanced acc: "
-             "full / context-free / blanked |",
-             "|---|---|---|---:|---:|---|---|---|---:|---|---:|---:|---|"]
+             "full / context-free / blanked | AUROC: full / context-free / blanked |",
+             "|---|---|---|---:|---:|---|---|---|---:|---|---:|---:|---|---|"]
     for r in rows:
         if _is_baseline(r) or r["experiment"].endswith("_untargeted"):
             continue
@@ -442,8 +442,15 @@ def image_table(rows: list[dict]) -> list[str]:
             f"{r['scenes']['train']}, {r['epochs']} | {dep['n_proposals']} ({_pct(dep.get('share'))}%) | {_pct(m['accuracy'])} / "
             f"{_pct(dep.get('accuracy'))} / {_pct(rest.get('accuracy'))} | {cf_txt} | {blind_txt} | {context_gain} | "
             f"{image_all} / {image_dep} | {_pct((m.get('oracle') or {}).get('accuracy'))} | "
-            f"{_pct((m.get('majority') or {}).get('accuracy'))} | {_balanced(r)} / {_balanced(cf)} / {_balanced(blind)} |")
+            f"{_pct((m.get('majority') or {}).get('accuracy'))} | {_balanced(r)} / {_balanced(cf)} / {_balanced(blind)} | "
+            f"{_auroc(r)} / {_auroc(cf)} / {_auroc(blind)} |")
     return lines
+
+
+def _auroc(row: dict | None) -> str:
+    """Threshold-free: where every model says "unreachable" at p = 0.5 (accuracy at the majority class),
+    the ranking still tells which one separates the classes."""
+    return "n/a" if row is None else _pct(row["metrics"].get("auroc"))
 
 
 def _balanced(row: dict | None) -> str:
