@@ -69,7 +69,10 @@ def blocked_balanced(p: np.ndarray, y: np.ndarray, reference: np.ndarray, thresh
 def summary(p: np.ndarray, test: dict) -> dict:
     b = proposal_breakdown(p, test["y"], test["reason"], test["reference"])
     yp = p >= 0.5
+    from components.evaluate.ranking import auroc
+
     return {"accuracy": float((yp == test["y"]).mean()),
+            "auroc": auroc(p[None], test["y"][None].astype(np.uint8), np.ones((1, len(p)), dtype=bool)),
             "safety": float(test["y"][yp].mean()) if yp.any() else None,
             "recall": float(yp[test["y"]].mean()) if test["y"].any() else None,
             "scene_dependent_accuracy": b["scene_dependent"]["accuracy"],
@@ -125,7 +128,7 @@ def main(argv=None) -> int:
         for name in ("trees", "run_model"):
             if name in row:
                 s = row[name]
-                print(f"  {name:9s} acc {fmt(s['accuracy'])} safety {fmt(s['safety'])} recall {fmt(s['recall'])} | "
+                print(f"  {name:9s} acc {fmt(s['accuracy'])} AUROC {fmt(s['auroc'])} safety {fmt(s['safety'])} recall {fmt(s['recall'])} | "
                       f"scene-dep {fmt(s['scene_dependent_accuracy'])} rest {fmt(s['scene_independent_accuracy'])} "
                       f"blocked? {fmt(s['blocked_balanced'])} | by reason "
                       + " ".join(f"{k} {fmt(v)}" for k, v in s["by_reason"].items()))

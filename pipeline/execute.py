@@ -79,6 +79,8 @@ def _set_threads(n: int) -> None:
 
 def _worker_address() -> str | None:
     """The dask.distributed worker running this task (None under a local scheduler)."""
+    if "distributed" not in sys.modules:  # no worker without it; importing it costs ~0.3 s in a local run
+        return None
     try:
         from distributed import get_worker
 
