@@ -1,235 +1,28 @@
-"""The robot: its config (`RobotSpec`, the contract's scene.robot attrs) and a batched kinematic model.
+"""The robot's batched kinematic model (`RobotModel`).
 
 `RobotModel` wraps a pytorch_kinematics chain built from the URDF and adds what the labelling needs:
 world-frame FK of every link with collision geometry (finger joints held at finger_opening / 2), the
 TCP pose and its Jacobian, joint limits read from the URDF's <limit> tags, and the links' collision
 meshes (link frame) parsed from the URDF's <collision> elements.
+
+The URDF reading lives in components/robot/urdf.py, the config in components/robot/spec.py; their
+public names are re-exported here, where the code base has always imported them from.
 """
 from __future__ import annotations
 
-import hashlib
 import os
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 import torch
 import trimesh
 
+from components.robot.spec import RobotSpec
+from components.robot.urdf import URDFInfo, URDFJoint, quiet_urdf_parser, pybullet_data_dir, resolve_urdf_path
+
+__all__ = ["RobotModel", "RobotSpec", "URDFInfo", "URDFJoint", "pybullet_data_dir", "resolve_urdf_path"]
+
 Tensor = torch.Tensor
-
-
-def pybullet_data_dir() -> str:
-    import pybullet_data
-
-    return pybullet_data.getDataPath()
-
-
-def resolve_urdf_path(urdf: str) -> str:
-    """Absolute path of `urdf` (absolute, or relative to pybullet_data's folder, as the contract says)."""
-    if os.path.isabs(urdf):
-        return urdf
-    return os.path.join(pybullet_data_dir(), urdf)
-
-
-def _matrix4(value, key: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (4, 4):
-        raise ValueError(f"robot.{key} must be a 4x4 nested list, got shape {arr.shape}")
-    if not np.allclose(arr[3], [0, 0, 0, 1]) or not np.allclose(arr[:3, :3] @ arr[:3, :3].T, np.eye(3), atol=1e-5):
-        raise ValueError(f"robot.{key} must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
-    return arr
-
-
-def _rpy_matrix(rpy) -> np.ndarray:
-    """URDF rpy (fixed axes X, then Y, then Z) -> 3x3: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
-
-
-def _origin_matrix(element) -> np.ndarray:
-    """4x4 from a URDF <origin xyz rpy> child of `element` (identity when absent)."""
-    out = np.eye(4)
-    origin = element.find("origin") if element is not None else None
-    if origin is not None:
-        out[:3, :3] = _rpy_matrix([float(v) for v in origin.get("rpy", "0 0 0").split()])
-        out[:3, 3] = [float(v) for v in origin.get("xyz", "0 0 0").split()]
-    return out
-
-
-@dataclass(frozen=True)
-class URDFJoint:
-    name: str
-    type: str  # revolute | prismatic | fixed | continuous ...
-    parent: str
-    child: str
-    lower: float | None
-    upper: float | None
-    parent_from_joint: np.ndarray = field(default_factory=lambda: np.eye(4), repr=False)  # [4, 4], <origin>
-    axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]), repr=False)  # [3], joint frame
-
-
-@dataclass
-class URDFInfo:
-    """The parts of a URDF the labelling needs, parsed with the standard library."""
-
-    path: str
-    sha256: str
-    links: list[str]
-    joints: dict[str, URDFJoint]
-    collisions: dict[str, list[tuple[str, np.ndarray, np.ndarray]]]  # link -> [(mesh file, link_from_geom, scale)]
-
-    @classmethod
-    def parse(cls, path: str) -> "URDFInfo":
-        with open(path, "rb") as f:
-            data = f.read()
-        root = ET.fromstring(data)
-        folder = os.path.dirname(path)
-        links = [link.get("name") for link in root.findall("link")]
-        joints = {}
-        for joint in root.findall("joint"):
-            limit = joint.find("limit")
-            lower = float(limit.get("lower")) if limit is not None and limit.get("lower") is not None else None
-            upper = float(limit.get("upper")) if limit is not None and limit.get("upper") is not None else None
-            joints[joint.get("name")] = URDFJoint(
-                joint.get("name"), joint.get("type"), joint.find("parent").get("link"),
-                joint.find("child").get("link"), lower, upper, _origin_matrix(joint),
-                np.array([float(v) for v in (joint.find("axis").get("xyz") if joint.find("axis") is not None else "1 0 0").split()]),
-            )
-        collisions: dict[str, list] = {}
-        for link in root.findall("link"):
-            for collision in link.findall("collision"):
-                mesh = collision.find("geometry/mesh")
-                if mesh is None:
-                    # Only mesh geometry is used by the Panda; fail loudly rather than silently ignore a primitive.
-                    raise ValueError(f"{path}: link {link.get('name')}: only <mesh> collision geometry is supported")
-                filename = mesh.get("filename")
-                if filename.startswith("package://"):
-                    # pybullet's convention: package:// is relative to the URDF's folder.
-                    filename = filename[len("package://"):]
-                if not os.path.isabs(filename):
-                    filename = os.path.join(folder, filename)
-                scale = np.array([float(v) for v in mesh.get("scale", "1 1 1").split()])
-                collisions.setdefault(link.get("name"), []).append((filename, _origin_matrix(collision), scale))
-        return cls(path, hashlib.sha256(data).hexdigest(), links, joints, collisions)
-
-    def parent_joint(self, link: str) -> URDFJoint | None:
-        for joint in self.joints.values():
-            if joint.child == link:
-                return joint
-        return None
-
-    def chain_joints(self, root: str, tip: str) -> list[URDFJoint]:
-        """The joints from `root` down to `tip`, in order."""
-        out, link = [], tip
-        while link != root:
-            joint = self.parent_joint(link)
-            if joint is None:
-                raise ValueError(f"{self.path}: link {tip} is not below {root}")
-            out.append(joint)
-            link = joint.parent
-        return out[::-1]
-
-    def descendants(self, link: str) -> list[str]:
-        """`link` and every link below it in the tree, parents before children."""
-        out, frontier = [link], [link]
-        while frontier:
-            parent = frontier.pop(0)
-            for joint in self.joints.values():
-                if joint.parent == parent:
-                    out.append(joint.child)
-                    frontier.append(joint.child)
-        return out
-
-
-@dataclass
-class RobotSpec:
-    """The contract's scene.robot attributes, validated against the URDF."""
-
-    name: str
-    urdf: str  # as given: absolute, or relative to pybullet_data's folder
-    world_from_base: np.ndarray  # [4, 4] float64
-    joint_names: list[str]
-    q_start: np.ndarray  # [dof] float64
-    tcp_link: str
-    hand_from_tcp: np.ndarray  # [4, 4] float64, tcp_link frame -> TCP
-    finger_joints: list[str]
-    finger_opening: float  # metres between the fingers; each finger joint at half of it
-    urdf_info: URDFInfo = field(repr=False, compare=False, default=None)
-
-    @property
-    def urdf_path(self) -> str:
-        return resolve_urdf_path(self.urdf)
-
-    @property
-    def dof(self) -> int:
-        return len(self.joint_names)
-
-    @classmethod
-    def from_config(cls, cfg: dict) -> "RobotSpec":
-        cfg = dict(cfg)
-        required = ["name", "urdf", "joint_names", "q_start", "tcp_link", "hand_from_tcp", "finger_joints", "finger_opening"]
-        missing = [k for k in required if k not in cfg]
-        if missing:
-            raise ValueError(f"robot config is missing keys: {', '.join('robot.' + k for k in missing)}")
-        path = resolve_urdf_path(str(cfg["urdf"]))
-        if not os.path.isfile(path):
-            raise FileNotFoundError(f"robot.urdf: URDF file not found: {path} (from robot.urdf = {cfg['urdf']!r})")
-        info = URDFInfo.parse(path)
-        joint_names = [str(j) for j in cfg["joint_names"]]
-        finger_joints = [str(j) for j in cfg["finger_joints"]]
-        unknown = [j for j in joint_names + finger_joints if j not in info.joints]
-        if unknown:
-            raise ValueError(f"robot.joint_names / robot.finger_joints: unknown joints in {path}: {unknown}")
-        fixed = [j for j in joint_names if info.joints[j].type not in ("revolute", "prismatic")]
-        if fixed:
-            raise ValueError(f"robot.joint_names: joints {fixed} are not revolute/prismatic (continuous joints are unsupported)")
-        if cfg["tcp_link"] not in info.links:
-            raise ValueError(f"robot.tcp_link: unknown link {cfg['tcp_link']!r} in {path}")
-        q_start = np.asarray(cfg["q_start"], dtype=np.float64)
-        if q_start.shape != (len(joint_names),):
-            raise ValueError(f"robot.q_start has {q_start.size} values for {len(joint_names)} joints")
-        lower = np.array([info.joints[j].lower for j in joint_names])
-        upper = np.array([info.joints[j].upper for j in joint_names])
-        outside = [(j, float(v), float(lo), float(hi)) for j, v, lo, hi in zip(joint_names, q_start, lower, upper) if not lo <= v <= hi]
-        if outside:
-            raise ValueError(f"robot.q_start outside the URDF limits (joint, value, lower, upper): {outside}")
-        opening = float(cfg["finger_opening"])
-        for j in finger_joints:
-            lo, hi = info.joints[j].lower, info.joints[j].upper
-            if lo is not None and not lo - 1e-9 <= opening / 2 <= hi + 1e-9:
-                raise ValueError(f"robot.finger_opening {opening}: half of it is outside {j}'s limits [{lo}, {hi}]")
-        return cls(
-            name=str(cfg["name"]),
-            urdf=str(cfg["urdf"]),
-            world_from_base=_matrix4(cfg.get("world_from_base", np.eye(4)), "world_from_base"),
-            joint_names=joint_names,
-            q_start=q_start,
-            tcp_link=str(cfg["tcp_link"]),
-            hand_from_tcp=_matrix4(cfg["hand_from_tcp"], "hand_from_tcp"),
-            finger_joints=finger_joints,
-            finger_opening=opening,
-            urdf_info=info,
-        )
-
-    def to_attrs(self) -> dict:
-        """The contract's scene.robot dict (JSON-ready, urdf as given)."""
-        return {
-            "name": self.name,
-            "urdf": self.urdf,
-            "world_from_base": self.world_from_base.tolist(),
-            "joint_names": list(self.joint_names),
-            "q_start": [float(v) for v in self.q_start],
-            "tcp_link": self.tcp_link,
-            "hand_from_tcp": self.hand_from_tcp.tolist(),
-            "finger_joints": list(self.finger_joints),
-            "finger_opening": float(self.finger_opening),
-        }
 
 
 def _homogeneous(rot: Tensor, trans: Tensor) -> Tensor:
@@ -237,16 +30,6 @@ def _homogeneous(rot: Tensor, trans: Tensor) -> Tensor:
     bottom = torch.zeros(rot.shape[0], 1, 4, device=rot.device, dtype=rot.dtype)
     bottom[:, 0, 3] = 1
     return torch.cat([torch.cat([rot, trans[:, :, None]], dim=2), bottom], dim=1)
-
-
-def _quiet_urdf_parser() -> None:
-    """urdf_parser_py reports tags it does not know (<material> in <collision>) through a module-level hook:
-    silence the hook itself. Redirecting sys.stderr instead is process-wide and not thread-safe (it swallowed
-    other threads' output under executor=threads)."""
-    from pytorch_kinematics.urdf_parser_py import xml_reflection
-    from pytorch_kinematics.urdf_parser_py.xml_reflection import core
-
-    core.on_error = xml_reflection.on_error = lambda message: None  # the package re-exports core's names
 
 
 class RobotModel:
@@ -261,7 +44,7 @@ class RobotModel:
         self.urdf = spec.urdf_info or URDFInfo.parse(spec.urdf_path)
         with open(spec.urdf_path, "rb") as f:
             data = f.read()
-        _quiet_urdf_parser()
+        quiet_urdf_parser()
         self.chain = pk.build_chain_from_urdf(data).to(device=self.device, dtype=dtype)
         self.root_link = self.chain._root.link.name if hasattr(self.chain, "_root") else self.urdf.links[0]
         self.serial_chain = pk.SerialChain(self.chain, spec.tcp_link, self.root_link, dtype=dtype, device=self.device)
