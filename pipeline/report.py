@@ -229,6 +229,11 @@ def _model_name(row: dict) -> str:
     return name + (f" (replicate {row['replicate']})" if row.get("replicate") else "")
 
 
+def _row_label(row: dict) -> str:
+    """A row named so that two rows of one experiment are told apart: model, noise, training scenes."""
+    return f"{row['experiment']}, {_model_name(row)}, noise={row['noise']}, {row['scenes']['train']} training scenes"
+
+
 def find_variant(rows: list[dict], row: dict, variant: str) -> dict | None:
     """The run of `row`'s experiment, noise and scene counts with another model variant (the blanked
     baseline of the same network as `row`'s)."""
@@ -309,22 +314,24 @@ def notes(rows: list[dict]) -> list[str]:
             continue
         margin = 100 * (r["metrics"]["accuracy"] - majority)
         if margin < 5:
-            out.append(f"- **{r['experiment']}, noise={r['noise']}: only {margin:.1f} points above the majority class** "
+            out.append(f"- **{_row_label(r)}: only {margin:.1f} points above the majority class** "
                        f"({_pct(majority)}; the seed's table gives no majority figure). Recall "
                        f"{_pct(r['metrics'].get('recall'))} and AP {_pct(r['metrics'].get('average_precision'))}: the "
                        "model finds few of the reachable proposals; its accuracy says less than the other rows'.")
     for r in rows:
         if not r["blank_depth"]:
             continue
-        full = _find(rows, r["experiment"].removesuffix("_blind"), r["noise"])
+        # the full model whose blanked twin this is: same network, scenes, epochs and replicate
+        full = next((f for f in rows if not _is_baseline(f) and find_variant(rows, f, "blind") is r), None)
         if full is None:
             continue
         delta = 100 * (full["metrics"]["accuracy"] - r["metrics"]["accuracy"])
-        out.append(f"- **Does the image matter?** {full['experiment']}, noise={r['noise']}: accuracy "
+        out.append(f"- **Does the image matter?** {_row_label(full)}: accuracy "
                    f"{_pct(full['metrics']['accuracy'])} with the depth image, {_pct(r['metrics']['accuracy'])} with "
                    f"it blanked ({delta:+.1f} points; safety {_pct(full['metrics']['safety'])} vs "
-                   f"{_pct(r['metrics']['safety'])}). The blanked model still sees the proposal channels (pixel "
-                   "position, normal, theta, sigma) with a fixed camera and table.")
+                   f"{_pct(r['metrics']['safety'])}; AUROC {_pct(full['metrics'].get('auroc'))} vs "
+                   f"{_pct(r['metrics'].get('auroc'))}). The blanked model still sees the proposal channels (pixel "
+                   "position, normal, theta, sigma).")
     for r in rows:
         if not r["experiment"].endswith("_untargeted"):
             continue

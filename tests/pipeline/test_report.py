@@ -3,7 +3,10 @@ from pipeline.report import notes, protocol_differences
 
 
 def _row(experiment, noise="none", accuracy=0.9, safety=0.9, blank_depth=False, train=300, label_noise=0.05):
-    return {"experiment": experiment, "noise": noise, "blank_depth": blank_depth, "image": "160x120", "width": 0.25,
+    # as pipeline.report reads a manifest: a blanked row names its network and the experiment it is the twin of
+    return {"experiment": experiment, "base": experiment.removesuffix("_blind"), "network": "fcn_pixel",
+            "variant": "blind" if blank_depth else "fcn_pixel",
+            "noise": noise, "blank_depth": blank_depth, "image": "160x120", "width": 0.25,
             "epochs": 20, "scenes": {"train": train, "val": 20, "test": 20}, "label_noise": label_noise,
             "metrics": {"accuracy": accuracy, "safety": safety, "recall": 0.7, "auroc": 0.9,
                         "majority": {"accuracy": 0.6}}}
@@ -32,7 +35,8 @@ def test_notes_explain_rows_below_the_seed_and_compare_baselines():
     assert "88.0 vs 59.0 accuracy" in text
     assert "above the majority class" not in text  # 85 vs 60: far above
     close = "\n".join(notes([_row("tabletop_3dnet", accuracy=0.62, safety=0.7)]))
-    assert "tabletop_3dnet, noise=none: only 2.0 points above the majority class" in close
+    assert ("tabletop_3dnet, VGG16-FCN + pixel path, noise=none, 300 training scenes: only 2.0 points above the "
+            "majority class") in close
 
 
 def _variant_row(variant, accuracy, dependent, majority=0.6, experiment="tabletop_mugs"):
@@ -110,3 +114,11 @@ def test_a_verdict_must_hold_in_every_replicate():
     text = _verdict(rows[0], rows)  # holds in replicate 0, not in replicate 1
     assert "fails" in text and "in replicate 1" in text
     assert "holds against its baselines" in _verdict(rows[0], rows[:3])  # alone, it would stand
+
+
+def test_a_blanked_row_is_compared_with_its_own_twin_only():
+    rows = [_row("varied_tabletop", accuracy=0.71), _row("varied_tabletop", accuracy=0.79, train=1200),
+            _row("varied_tabletop_blind", accuracy=0.75, blank_depth=True, train=1200)]
+    text = "\n".join(notes(rows))
+    assert "varied_tabletop, VGG16-FCN + pixel path, noise=none, 1200 training scenes: accuracy 79.0" in text
+    assert "+4.0 points" in text and "71.0 with the depth image" not in text
