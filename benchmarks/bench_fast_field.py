@@ -26,6 +26,24 @@ VARIANTS = ({"sdf_spacing": 0.01, "sample_edge": 0.003}, {"sdf_spacing": 0.015, 
             {"sdf_spacing": 0.02, "sample_edge": 0.006}, {"sdf_spacing": 0.03, "sample_edge": 0.006})
 
 
+def plan_check_jobs(run_dir: str, n_scenes: int) -> list[tuple[dict, dict, np.ndarray]]:
+    """The first n plan_check tasks of a finished run: (params, inputs, the run's reachable labels) each, the
+    inputs (scene, grasps, ik) opened from the run's store, ready for `STAGES["plan_check"].fn`."""
+    import zarr
+
+    import pipeline.stages  # noqa: F401  (registers the stages)
+    from pipeline.store import Store
+
+    manifest = json.loads((Path(run_dir) / "manifest.json").read_text())
+    store = Store(manifest["store"])
+    jobs = []
+    for t in [t for t in manifest["tasks"] if t["stage"] == "plan_check"][:n_scenes]:
+        attrs = dict(zarr.open_group(t["path"], mode="r").attrs)
+        inputs = {name: store.open(name, key) for name, key in attrs["inputs"].items()}  # scene, grasps, ik
+        jobs.append((attrs["params"], inputs, np.asarray(store.open("plan_check", t["key"])["reachable"])))
+    return jobs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("run_dir")
@@ -33,21 +51,11 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     import torch
-    import zarr
 
-    import pipeline.stages  # noqa: F401  (registers the stages)
     from pipeline.stage import STAGES, RunContext
-    from pipeline.store import Store
 
     torch.set_num_threads(args.threads)
-    manifest = json.loads((Path(args.run_dir) / "manifest.json").read_text())
-    store = Store(manifest["store"])
-    rows = [t for t in manifest["tasks"] if t["stage"] == "plan_check"][:args.scenes]
-    jobs = []
-    for t in rows:
-        attrs = dict(zarr.open_group(t["path"], mode="r").attrs)
-        inputs = {name: store.open(name, key) for name, key in attrs["inputs"].items()}  # scene, grasps, ik
-        jobs.append((attrs["params"], inputs, np.asarray(store.open("plan_check", t["key"])["reachable"])))
+    jobs = plan_check_jobs(args.run_dir, args.scenes)
     context = RunContext(device="cpu", num_threads=args.threads, log_dir=None, work_dir=None)
     STAGES["plan_check"].fn(jobs[0][0], jobs[0][1], context)  # imports, robot tables: not part of a scene's cost
     print(f"{args.run_dir}: {len(jobs)} scenes, {sum(len(j[2]) for j in jobs)} proposals, {args.threads} thread(s)")

@@ -27,7 +27,7 @@ import time
 import numpy as np
 import zarr
 
-from components.evaluate.breakdown import proposal_breakdown
+from components.evaluate.breakdown import blocked_by_scene, proposal_breakdown
 
 
 def _rows(manifest: dict, stage: str, role: str) -> dict[int, str]:
@@ -56,16 +56,6 @@ def proposal_table(manifest: dict, role: str, with_reference: bool) -> dict[str,
     return {k: np.concatenate(v) if v else None for k, v in out.items()}
 
 
-def blocked_balanced(p: np.ndarray, y: np.ndarray, reference: np.ndarray, threshold: float = 0.5) -> float | None:
-    """Balanced accuracy of "reachable" on the proposals reachable with their own object alone: 50 for a
-    constant prediction, whichever way the clutter tips the classes."""
-    rows = reference
-    yp, yt = p[rows] >= threshold, y[rows]
-    if not yt.any() or yt.all():
-        return None
-    return float(0.5 * (yp[yt].mean() + (~yp[~yt]).mean()))
-
-
 def summary(p: np.ndarray, test: dict) -> dict:
     b = proposal_breakdown(p, test["y"], test["reason"], test["reference"])
     yp = p >= 0.5
@@ -77,7 +67,7 @@ def summary(p: np.ndarray, test: dict) -> dict:
             "recall": float(yp[test["y"]].mean()) if test["y"].any() else None,
             "scene_dependent_accuracy": b["scene_dependent"]["accuracy"],
             "scene_independent_accuracy": b["scene_independent"]["accuracy"],
-            "blocked_balanced": blocked_balanced(p, test["y"], test["reference"]),
+            "blocked_balanced": (blocked_by_scene(p, test["y"], test["reference"]) or {}).get("balanced_accuracy"),
             "by_reason": {k: v["accuracy"] for k, v in b["by_reason"].items()}}
 
 
@@ -103,16 +93,21 @@ def main(argv=None) -> int:
         test = proposal_table(manifest, "test", True)
         started = time.perf_counter()
         # the number of boosting rounds chosen on the validation scenes (their own objects), not on a
-        # random slice of training rows as sklearn's early stopping would
-        best, best_loss, fitted = None, np.inf, None
-        for n in (50, 100, 200, 400):
-            candidate = HistGradientBoostingClassifier(max_iter=n, learning_rate=0.1, early_stopping=False,
-                                                       random_state=0).fit(train["x"], train["y"])
-            q = np.clip(candidate.predict_proba(val["x"])[:, 1], 1e-6, 1 - 1e-6)
+        # random slice of training rows as sklearn's early stopping would. Boosting is sequential (no
+        # subsampling here), so one 400-round fit holds the 50-, 100- and 200-round models as its stages.
+        rounds = (50, 100, 200, 400)
+        trees = HistGradientBoostingClassifier(max_iter=rounds[-1], learning_rate=0.1, early_stopping=False,
+                                               random_state=0).fit(train["x"], train["y"])
+        best, best_loss = None, np.inf
+        for n, proba in enumerate(trees.staged_predict_proba(val["x"]), start=1):
+            if n not in rounds:
+                continue
+            q = np.clip(proba[:, 1], 1e-6, 1 - 1e-6)
             loss = float(-np.mean(val["y"] * np.log(q) + (~val["y"]) * np.log(1 - q)))
             if loss < best_loss:
-                best, best_loss, fitted = n, loss, candidate
-        p_trees = fitted.predict_proba(test["x"])[:, 1]
+                best, best_loss = n, loss
+        p_trees = next(proba for n, proba in enumerate(trees.staged_predict_proba(test["x"]), start=1)
+                       if n == best)[:, 1]
         seconds = time.perf_counter() - started
         row = {"run": run_dir, "n_train": int(len(train["y"])), "n_test": int(len(test["y"])),
                "scene_dependent_share": float((test["reference"] != test["y"]).mean()),

@@ -10,7 +10,6 @@ current rule), and prints the seconds per scene and the labels that differ."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -26,13 +25,11 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=25)
     args = parser.parse_args()
     import torch
-    import zarr
 
     import components.collision.checker as checker_module
     import components.collision.self_collision as self_collision
-    import pipeline.stages  # noqa: F401  (registers the stages)
+    from benchmarks.bench_fast_field import plan_check_jobs
     from pipeline.stage import STAGES, RunContext
-    from pipeline.store import Store
 
     torch.set_num_threads(1)
     current = self_collision.compute_self_collision_pairs
@@ -47,12 +44,7 @@ def main() -> None:
     print("| run | scenes | proposals | reachable (never pairs skipped) | labels changed | s per scene skipped -> checked |")
     print("|---|---:|---:|---:|---:|---|")
     for run_dir in args.run_dirs:
-        manifest = json.loads((Path(run_dir) / "manifest.json").read_text())
-        store = Store(manifest["store"])
-        jobs = []
-        for t in [t for t in manifest["tasks"] if t["stage"] == "plan_check"][:args.scenes]:
-            attrs = dict(zarr.open_group(t["path"], mode="r").attrs)
-            jobs.append((attrs["params"], {name: store.open(name, key) for name, key in attrs["inputs"].items()}))
+        jobs = [(params, inputs) for params, inputs, _ in plan_check_jobs(run_dir, args.scenes)]
         labels, seconds = {}, {}
         for rule, fn in (("skipped", skipping_never), ("checked", current)):
             checker_module.compute_self_collision_pairs = fn

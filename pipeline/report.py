@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from components.evaluate.breakdown import blocked_by_scene
+
 # The seed's table (accuracy / safety in %, clean -> with sensor noise) and its train-scene counts.
 SEED = {
     "tabletop_mugs": {"none": (80.5, 75.3), "kinect": (80.9, 76.4), "train": "~1500"},
@@ -114,11 +116,8 @@ def summarise(manifest_path: Path) -> dict | None:
 
 
 def blocking_metrics(tasks: list[dict]) -> dict | None:
-    """On the test proposals reachable with their own object alone (reference label reachable): does the
-    model tell those the rest of the scene blocks from those it leaves reachable? The scene-dependent
-    subset is one-sided (the clutter only takes reachability away), so its accuracy rewards predicting
-    "unreachable"; the balanced accuracy here (mean of the recall on the unblocked and the specificity on
-    the blocked) does not: always "reachable" and always "unreachable" both score 50."""
+    """"Blocked by the scene?" (components/evaluate/breakdown.py: blocked_by_scene) on a run's test proposals,
+    read from its evaluate artifact."""
     task = next((t for t in tasks if t["stage"] == "evaluate"), None)
     if task is None:
         return None
@@ -131,13 +130,7 @@ def blocking_metrics(tasks: list[dict]) -> dict | None:
         reference = np.asarray(group["proposals/reference"][...], dtype=bool)
     except (OSError, KeyError, ValueError):
         return None
-    predicted = p >= 0.5
-    free, blocked = reference & reachable, reference & ~reachable
-    if not free.any() or not blocked.any():
-        return None
-    recall, specificity = float(predicted[free].mean()), float((~predicted[blocked]).mean())
-    return {"n_free": int(free.sum()), "n_blocked": int(blocked.sum()), "recall_free": recall,
-            "specificity_blocked": specificity, "balanced_accuracy": (recall + specificity) / 2}
+    return blocked_by_scene(p, reachable, reference)
 
 
 def _seed_verdict(row: dict) -> tuple[str, bool | None]:
@@ -318,12 +311,10 @@ def notes(rows: list[dict]) -> list[str]:
                        f"({_pct(majority)}; the seed's table gives no majority figure). Recall "
                        f"{_pct(r['metrics'].get('recall'))} and AP {_pct(r['metrics'].get('average_precision'))}: the "
                        "model finds few of the reachable proposals; its accuracy says less than the other rows'.")
-    for r in rows:
-        if not r["blank_depth"]:
-            continue
-        # the full model whose blanked twin this is: same network, scenes, epochs and replicate
-        full = next((f for f in rows if not _is_baseline(f) and find_variant(rows, f, "blind") is r), None)
-        if full is None:
+    for full in rows:
+        # its own blanked twin: same network, scenes, epochs and replicate
+        r = None if _is_baseline(full) else find_variant(rows, full, "blind")
+        if r is None:
             continue
         delta = 100 * (full["metrics"]["accuracy"] - r["metrics"]["accuracy"])
         out.append(f"- **Does the image matter?** {_row_label(full)}: accuracy "

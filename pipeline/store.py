@@ -111,10 +111,10 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
             raise TypeError(f"array {name!r} has dtype object: only plain numeric arrays are stored (no pickle)")
         *folders, leaf = name.split("/")
         parent = group
-        for depth in range(1, len(folders) + 1):
+        for depth, folder in enumerate(folders, start=1):
             path_so_far = "/".join(folders[:depth])
             if path_so_far not in folders_made:
-                folders_made[path_so_far] = parent.require_group(folders[depth - 1])
+                folders_made[path_so_far] = parent.require_group(folder)
             parent = folders_made[path_so_far]
         chunks = tuple(max(1, s) for s in array.shape) if array.ndim else ()
         dims = tuple(output.dims.get(name) or (f"{leaf}_dim{i}" for i in range(array.ndim)))

@@ -60,16 +60,21 @@ def _set_threads(n: int) -> None:
         torch.set_num_threads(n)
 
 
-def _worker_address() -> str | None:
+def _current_worker():
     """The dask.distributed worker running this task (None under a local scheduler)."""
     if "distributed" not in sys.modules:  # no worker without it; importing it costs ~0.3 s in a local run
         return None
     try:
         from distributed import get_worker
 
-        return get_worker().address
+        return get_worker()
     except (ImportError, ValueError):
         return None
+
+
+def _worker_address() -> str | None:
+    worker = _current_worker()
+    return None if worker is None else worker.address
 
 
 def _threads(runtime: Runtime, per_scene: bool) -> int:
@@ -79,12 +84,8 @@ def _threads(runtime: Runtime, per_scene: bool) -> int:
     cores = os.cpu_count() or 1
     if not per_scene:
         return cores
-    try:
-        from distributed import get_worker
-
-        return max(1, cores // get_worker().state.nthreads)
-    except (ImportError, ValueError):
-        return 1
+    worker = _current_worker()
+    return 1 if worker is None else max(1, cores // worker.state.nthreads)
 
 
 def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:

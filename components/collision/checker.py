@@ -181,9 +181,9 @@ class RobotCollisionChecker:
         return inside.reshape(points.shape[:2]).any(axis=1)
 
     def narrow_first_collisions(self, poses: np.ndarray, link_ids: list[int], group: np.ndarray, first: np.ndarray,
-                          offset: np.ndarray, check_self: bool, inside: np.ndarray | None,
-                          allowed_links: np.ndarray | None = None, allowed_pairs: np.ndarray | None = None,
-                          row_ids: np.ndarray | None = None) -> None:
+                                offset: np.ndarray, check_self: bool, inside: np.ndarray | None,
+                                allowed_links: np.ndarray | None = None, allowed_pairs: np.ndarray | None = None,
+                                row_ids: np.ndarray | None = None) -> None:
         """Narrow phase over configurations in order, filling first[g] (index within group g) in place.
 
         poses [N, L', 4, 4] for links link_ids; group [N] non-decreasing group ids; offset [n_groups] the

@@ -376,9 +376,9 @@ class FastCollisionChecker:
                 probes = exact.probe_points(poses[:, exact.probe_links_for_paths], exact.probe_links_for_paths)
                 inside = exact.inside_environment(probes)
             exact.stats = CheckStats()
-            exact.narrow_first_collisions(poses, list(range(len(self.links))), path_index[begin + rows], first, offset, True,
-                                    inside, allowed_links=env_open[rows], allowed_pairs=pair_open[rows],
-                                    row_ids=begin + rows)
+            exact.narrow_first_collisions(poses, list(range(len(self.links))), path_index[begin + rows], first, offset,
+                                          True, inside, allowed_links=env_open[rows], allowed_pairs=pair_open[rows],
+                                          row_ids=begin + rows)
             self._add_exact_stats()
         return first
 

@@ -8,7 +8,7 @@ the joint between them; (2) pairs that always collide in `n_samples` random in-l
 Pairs never seen colliding in those samples are still checked: the samples do not prove that they
 cannot collide within the joint limits (MoveIt's "never" exclusion skips them without a proof). On the
 Panda that is 42 checked pairs instead of 22, at no measurable cost (the pair tables and bounding
-spheres clear them long before FCL) and with no label changed in 34 scenes (docs/benchmarks.md).
+spheres clear them long before FCL) and with no label changed in 35 scenes (docs/benchmarks.md).
 The result is computed once per (URDF sha256, link hulls, finger opening, samples, seed) and kept in
 memory and in the disk cache (components/disk_cache.py): about a second otherwise, paid by every new
 worker process. `always` pairs also give the link connectivity the checker relies on.

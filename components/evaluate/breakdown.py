@@ -21,6 +21,22 @@ def _subset_metrics(p: np.ndarray, y: np.ndarray, threshold: float) -> dict:
     return {k: m[k] for k in ("accuracy", "safety", "recall", "n_proposals", "positive_rate")}
 
 
+def blocked_by_scene(p: np.ndarray, reachable: np.ndarray, reference: np.ndarray, threshold: float = 0.5) -> dict | None:
+    """On the proposals reachable with their own object alone (reference [n] True): does the model tell those
+    the rest of the scene blocks from those it leaves reachable? The scene-dependent subset is one-sided
+    (the clutter only takes reachability away), so its accuracy rewards predicting "unreachable"; the
+    balanced accuracy here (mean of the recall on the unblocked and the specificity on the blocked) does
+    not: always "reachable" and always "unreachable" both score 50. None without both kinds."""
+    predicted = np.asarray(p) >= threshold
+    reachable, reference = np.asarray(reachable, dtype=bool), np.asarray(reference, dtype=bool)
+    free, blocked = reference & reachable, reference & ~reachable
+    if not free.any() or not blocked.any():
+        return None
+    recall, specificity = float(predicted[free].mean()), float((~predicted[blocked]).mean())
+    return {"n_free": int(free.sum()), "n_blocked": int(blocked.sum()), "recall_free": recall,
+            "specificity_blocked": specificity, "balanced_accuracy": (recall + specificity) / 2}
+
+
 def proposal_breakdown(p: np.ndarray, reachable: np.ndarray, reason: np.ndarray, reference: np.ndarray | None,
                        threshold: float = 0.5) -> dict:
     """Metrics of predictions p [n] (probabilities of the n test proposals) against their labels

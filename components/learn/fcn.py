@@ -325,10 +325,12 @@ def _running_max(x: Tensor, dim: int, towards_end: bool) -> Tensor:
     n = x.shape[dim]
     shift = 1
     while shift < n:
-        if towards_end:  # pull values from index i + shift
-            moved = torch.cat([x.narrow(dim, shift, n - shift), x.narrow(dim, n - 1, 1).expand_as(x.narrow(dim, 0, shift))], dim=dim)
-        else:  # from i - shift
-            moved = torch.cat([x.narrow(dim, 0, 1).expand_as(x.narrow(dim, 0, shift)), x.narrow(dim, 0, n - shift)], dim=dim)
+        if towards_end:  # pull values from index i + shift; past the end, the last value (already in the max)
+            edge = x.narrow(dim, n - 1, 1).expand_as(x.narrow(dim, 0, shift))
+            moved = torch.cat([x.narrow(dim, shift, n - shift), edge], dim=dim)
+        else:  # from i - shift; before the start, the first value
+            edge = x.narrow(dim, 0, 1).expand_as(x.narrow(dim, 0, shift))
+            moved = torch.cat([edge, x.narrow(dim, 0, n - shift)], dim=dim)
         x = torch.maximum(x, moved)
         shift *= 2
     return x

@@ -171,8 +171,6 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
     return config
 
 
-
-
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
               val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu",
               keep_best: bool = False, best_metric: str = "val_loss",
