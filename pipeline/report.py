@@ -445,6 +445,32 @@ def image_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def _tuned(row: dict | None, key: str = "test_accuracy"):
+    tuned = None if row is None else row["metrics"].get("tuned")
+    return None if not tuned else tuned.get(key)
+
+
+def tuned_table(rows: list[dict]) -> list[str]:
+    """Per full model: accuracy at the operating point its validation scenes choose, beside its baselines' own."""
+    lines = ["| experiment | model | noise | train scenes, epochs | threshold: full / context-free / blanked | "
+             "accuracy at p = 0.5: full / context-free / blanked | at the tuned threshold: full / context-free / "
+             "blanked | tuned image gain | tuned context gain | majority acc |",
+             "|---|---|---|---:|---|---|---|---:|---:|---:|"]
+    for r in rows:
+        if _is_baseline(r) or r["experiment"].endswith("_untargeted") or _tuned(r) is None:
+            continue
+        cf, blind = find_variant(rows, r, _baseline_variant(r, "context_free")), find_variant(rows, r, "blind")
+        trio = (r, cf, blind)
+        thresholds = " / ".join("n/a" if _tuned(x, "threshold") is None else f"{_tuned(x, 'threshold'):.2f}"
+                                for x in trio)
+        at_half = " / ".join("n/a" if x is None else _pct(x["metrics"]["accuracy"]) for x in trio)
+        tuned = " / ".join(_pct(_tuned(x)) if _tuned(x) is not None else "n/a" for x in trio)
+        lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | {r['scenes']['train']}, {r['epochs']} | "
+                     f"{thresholds} | {at_half} | {tuned} | {_gain(_tuned(r), _tuned(blind))} | "
+                     f"{_gain(_tuned(r), _tuned(cf))} | {_pct((r['metrics'].get('majority') or {}).get('accuracy'))} |")
+    return lines
+
+
 def _auroc(row: dict | None) -> str:
     """Threshold-free: where every model says "unreachable" at p = 0.5 (accuracy at the majority class),
     the ranking still tells which one separates the classes."""
@@ -640,6 +666,13 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
                   "their own object alone, the balanced accuracy (mean of the recall on those the scene leaves "
                   "reachable and the specificity on those it blocks; 50 for any constant prediction).",
                   "", *image, ""]
+    lines += _section(
+        "Accuracy at a threshold chosen on the validation scenes",
+        "The focal loss (alpha 0.25 on the reachable class) pulls every model towards \"unreachable\", each by its "
+        "own amount, so accuracy at p = 0.5 compares operating points as well as models. Here each model's own "
+        "validation scenes (objects apart from the train and test objects) choose the threshold of highest "
+        "accuracy, and the test scenes are scored at it. Gains in accuracy points, full minus baseline.",
+        tuned_table(rows))
     lines += _section("Accuracy by label reason (%)", None, reason_table(rows))
     lines += _section(
         "Safety calibrated on unseen objects",

@@ -497,14 +497,14 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
     return {k: (None if v is None else np.concatenate(v) if v else np.zeros(0)) for k, v in out.items()}
 
 
-@register("evaluate", "4", reads=("evaluate",),
+@register("evaluate", "5", reads=("evaluate",),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
           per_scene=False,
           dims={"p": ("scene", *PIXELS), "proposals/*": PROPOSAL})
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.breakdown import proposal_breakdown
     from components.evaluate.metrics import binary_metrics
-    from components.evaluate.ranking import auroc, average_precision, calibrate_threshold
+    from components.evaluate.ranking import accuracy_threshold, auroc, average_precision, calibrate_threshold
     from components.learn.train import load_state_dict_bytes, predict_proba
 
     cfg = params["evaluate"]
@@ -550,6 +550,15 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
             at = binary_metrics(p, y, mask, threshold=calibration.threshold).to_dict()
             calibrated.update(test_safety=at["safety"], test_recall=at["recall"], test_accuracy=at["accuracy"])
         metrics["calibrated"] = calibrated
+        # the accuracy-best operating point of the validation scenes (their own objects), applied to the test
+        tuned = accuracy_threshold(p_val, y_val, mask_val)
+        metrics["tuned"] = {"threshold": tuned.threshold, "validation_accuracy": tuned.validation_accuracy}
+        if tuned.threshold is not None:
+            at = binary_metrics(p, y, mask, threshold=tuned.threshold).to_dict()
+            parts = proposal_breakdown(vectors["p"], vectors["reachable"], vectors["reason"], vectors["reference"],
+                                       threshold=tuned.threshold)
+            metrics["tuned"].update(test_accuracy=at["accuracy"], test_safety=at["safety"], test_recall=at["recall"],
+                                    scene_dependent_accuracy=(parts.get("scene_dependent") or {}).get("accuracy"))
     return StageOutput(arrays, {"metrics": metrics, "n_scenes": int(p.shape[0]), **_torch_runtime(ctx)})
 
 

@@ -116,6 +116,16 @@ def test_reference_labels_and_the_scene_dependent_subset(smoke):
     assert metrics["oracle"]["accuracy"] == pytest.approx(1 - n_dependent / n_total)
 
 
+def test_tuned_threshold_comes_from_the_validation_scenes_and_scores_the_test(smoke):
+    _, _, manifest = smoke
+    tuned = manifest["metrics"]["tuned"]
+    (evaluate,) = [t for t in manifest["tasks"] if t["stage"] == "evaluate"]
+    group = cc.open_group(evaluate["path"])
+    p, reachable = np.asarray(group["proposals/p"][...]), np.asarray(group["proposals/reachable"][...])
+    assert 0.0 <= tuned["validation_accuracy"] <= 1.0
+    assert tuned["test_accuracy"] == pytest.approx(((p >= tuned["threshold"]) == reachable).mean())
+
+
 def test_depth_matches_ray_casting_and_poses_follow_the_contract(smoke):
     _, _, manifest = smoke
     scenes, renders, grasps = (cc.by_scene(manifest, s) for s in ("scene", "render", "grasps"))

@@ -92,3 +92,33 @@ def calibrate_threshold(p, y, mask, target_safety: float = 0.95, min_predicted: 
         return SafetyCalibration(target_safety, None, None, None)
     i = int(np.flatnonzero(ok)[-1])
     return SafetyCalibration(target_safety, float(scores[distinct[i]]), float(precision[i]), float(tp[i] / n_pos))
+
+
+@dataclass
+class AccuracyThreshold:
+    threshold: float | None  # None: no proposals to choose on
+    validation_accuracy: float | None
+
+
+def accuracy_threshold(p, y, mask) -> AccuracyThreshold:
+    """The threshold with the highest accuracy on (p, y): an operating point chosen on held-out scenes.
+
+    Why: the focal loss (alpha 0.25 on the positives) biases every model towards "unreachable", by a different
+    amount per model, so accuracy at p = 0.5 compares operating points as much as models. Candidates are the
+    distinct scores (predict reachable at p >= t) and "nothing reachable" (just above the top score); among
+    equally accurate ones the threshold nearest 0.5 is taken, so that a flat stretch does not move it."""
+    scores, labels = _scores(p, y, mask)
+    if len(scores) == 0:
+        return AccuracyThreshold(None, None)
+    order = np.argsort(-scores, kind="mergesort")
+    scores, labels = scores[order], labels[order]
+    distinct = np.r_[np.flatnonzero(np.diff(scores)), len(scores) - 1]
+    tp = np.cumsum(labels)[distinct]
+    fp = (distinct + 1) - tp
+    n_pos = int(labels.sum())
+    correct = tp + (len(scores) - n_pos - fp)  # predicted reachable and right + predicted unreachable and right
+    candidates = np.r_[np.nextafter(scores[0], np.inf), scores[distinct]]
+    correct = np.r_[len(scores) - n_pos, correct]
+    best = np.flatnonzero(correct == correct.max())
+    i = int(best[np.argmin(np.abs(candidates[best] - 0.5))])
+    return AccuracyThreshold(float(candidates[i]), float(correct[i] / len(scores)))

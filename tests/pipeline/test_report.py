@@ -122,3 +122,17 @@ def test_a_blanked_row_is_compared_with_its_own_twin_only():
     text = "\n".join(notes(rows))
     assert "varied_tabletop, VGG16-FCN + pixel path, noise=none, 1200 training scenes: accuracy 79.0" in text
     assert "+4.0 points" in text and "71.0 with the depth image" not in text
+
+
+def test_tuned_table_scores_each_model_at_its_own_validation_threshold():
+    from pipeline.report import tuned_table
+
+    full = _variant_row("fcn_pixel", 0.79, 0.7)
+    cf, blind = _variant_row("context_free", 0.71, 0.69), _variant_row("blind", 0.75, 0.6)
+    for row, threshold, acc in ((full, 0.40, 0.818), (cf, 0.51, 0.713), (blind, 0.51, 0.754)):
+        row["metrics"]["tuned"] = {"threshold": threshold, "test_accuracy": acc}
+    (line,) = tuned_table([full, cf, blind])[2:]  # one row: the full model's; baselines are its columns
+    assert "| 0.40 / 0.51 / 0.51 |" in line and "| 79.0 / 71.0 / 75.0 |" in line
+    assert "| 81.8 / 71.3 / 75.4 | +6.4 | +10.5 |" in line
+    del blind["metrics"]["tuned"]  # an evaluate from before the tuned threshold: no figure, no gain
+    assert "| 81.8 / 71.3 / n/a | n/a | +10.5 |" in tuned_table([full, cf, blind])[2]

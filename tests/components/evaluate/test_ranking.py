@@ -1,6 +1,7 @@
 import numpy as np
+import pytest
 
-from components.evaluate.ranking import auroc, average_precision, calibrate_threshold
+from components.evaluate.ranking import accuracy_threshold, auroc, average_precision, calibrate_threshold
 
 
 def _brute_auroc(scores, labels):
@@ -64,3 +65,26 @@ def test_wilson_lower_bound_hand_values():
     assert abs(float(wilson_lower_bound(95, 100, 1.96)) - 0.8882) < 1e-3
     assert abs(float(wilson_lower_bound(95, 100, 1.645)) - 0.9008) < 1e-3
     assert float(wilson_lower_bound(1000, 1000, 1.645)) > 0.997
+
+
+def test_accuracy_threshold_is_the_best_operating_point_of_a_brute_force_search():
+    rng = np.random.default_rng(3)
+    p = np.round(rng.random((4, 50)), 2)  # ties on purpose
+    y = (rng.random((4, 50)) < p * 0.8).astype(np.uint8)
+    mask = rng.random((4, 50)) < 0.7
+    chosen = accuracy_threshold(p, y, mask)
+    scores, labels = p[mask], y[mask].astype(bool)
+    grid = np.r_[np.unique(scores), 1.01]
+    best = max(((scores >= t) == labels).mean() for t in grid)
+    assert chosen.validation_accuracy == pytest.approx(best)
+    assert ((scores >= chosen.threshold) == labels).mean() == pytest.approx(best)
+
+
+def test_accuracy_threshold_hand_cases():
+    mask = np.ones((1, 4), dtype=bool)
+    # separable at any threshold in (0.2, 0.6]: the candidate nearest 0.5 is the score 0.6
+    assert accuracy_threshold(np.array([[0.1, 0.2, 0.6, 0.9]]), np.array([[0, 0, 1, 1]]), mask).threshold == 0.6
+    # nothing reachable: "predict none" is the best operating point, above the top score
+    none = accuracy_threshold(np.array([[0.1, 0.2, 0.6, 0.9]]), np.zeros((1, 4), np.uint8), mask)
+    assert none.threshold > 0.9 and none.validation_accuracy == 1.0
+    assert accuracy_threshold(np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 4), bool)).threshold is None
