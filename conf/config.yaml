@@ -13,7 +13,7 @@ defaults:
   - model: fcn_pixel  # the FCN with a per-pixel path (docs/experiments.md); model=vgg16_fcn is the seed's
   - baseline: none  # none | blind (depth zeroed) | context_free (1x1 convolutions only)
   - scale: cpu
-  - executor: threads
+  - executor: processes  # one worker process per core: label tasks are Python-heavy, threads share the GIL
 
 name: default
 seed: 0

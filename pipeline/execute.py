@@ -7,9 +7,12 @@ import concurrent.futures
 import contextlib
 import dataclasses
 import logging
+import logging.handlers
 import multiprocessing
 import os
 import sys
+import threading
+import time
 import uuid
 from collections import OrderedDict
 
@@ -23,7 +26,7 @@ from pipeline.plan import plan_tasks
 from pipeline.progress import DaskProgress, StageProgress
 from pipeline.stage import STAGES
 from pipeline.store import Store
-from pipeline.task import RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, run_task, thread_counts
+from pipeline.task import RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, local_workers, run_task, thread_counts
 
 # the names callers import from here (the CLI, the sweep, benchmarks, tests)
 __all__ = ["ExecutorError", "RUN_SPECIFIC_SUFFIX", "Runtime", "TaskFailed", "build_graph", "open_cluster",
@@ -96,6 +99,41 @@ def _preload(stage_names: tuple[str, ...]) -> float:
     return preload(stage_names)
 
 
+def _process_worker_init(stage_names: tuple[str, ...], log_queue, level: int, preload_queue) -> None:
+    """A spawned worker's start: its log records go to the driver (terminal, Hydra's job log), then the imports
+    (their seconds to `preload_queue`)."""
+    root = logging.getLogger()
+    for handler in list(root.handlers):
+        root.removeHandler(handler)
+    root.addHandler(logging.handlers.QueueHandler(log_queue))
+    root.setLevel(level)
+    _exit_with_parent()
+    preload_queue.put(_preload(stage_names))
+
+
+def _exit_with_parent(interval_s: float = 0.5) -> None:
+    """A worker whose driver died (killed, even with SIGKILL) exits within `interval_s` instead of finishing
+    its task into the store behind the user's back; its unfinished write stays a temp folder (never read)."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval_s)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+class _DriverLog(logging.Handler):
+    """Hands a worker's record to the driver's logger of the same name (and so to the driver's handlers)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        logger = logging.getLogger(record.name)
+        if logger.isEnabledFor(record.levelno):
+            logger.handle(record)
+
+
 def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool = True,
               timings: dict | None = None) -> list[dict]:
     """Plan (pipeline/plan.py: which tasks compute, settled from the store before anything runs), then run
@@ -138,7 +176,7 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
             timings["preload_seconds"] = preload_workers(client, stage_names)
             return run_on_client(client, graph, progress, retries=int(executor.get("retries") or 0))
     graph = dict(graph)
-    workers = int(executor.get("n_workers") or 1)
+    workers = local_workers(executor)
     if kind in ("sync", "threads"):  # process workers preload in their initializer
         timings["preload_seconds"] = _preload(stage_names)
     callbacks = DaskProgress(progress) if progress is not None else contextlib.nullcontext()
@@ -149,8 +187,13 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
         get, pool = dask.threaded.get, concurrent.futures.ThreadPoolExecutor(workers)
     elif kind == "processes":
         get = dask.multiprocessing.get
-        pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                                      initializer=_preload, initargs=(stage_names,))
+        context = multiprocessing.get_context("spawn")
+        log_queue, preload_queue = context.Queue(), context.Queue()
+        listener = logging.handlers.QueueListener(log_queue, _DriverLog())
+        listener.start()
+        pool = concurrent.futures.ProcessPoolExecutor(
+            workers, mp_context=context, initializer=_process_worker_init,
+            initargs=(stage_names, log_queue, logging.getLogger().getEffectiveLevel(), preload_queue))
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
     try:
@@ -161,6 +204,18 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
         # nothing is cut off mid-read or mid-write by the interpreter's exit (a read cut off at exit looks
         # like a corrupt artifact to the verification of a cached one).
         pool.shutdown(wait=True, cancel_futures=True)
+        if kind == "processes":
+            listener.stop()  # after the workers: their last records are delivered first
+            timings["preload_seconds"] = max(_drain(preload_queue), default=0.0)  # the slowest worker's
+
+
+def _drain(queue) -> list:
+    items = []
+    while True:
+        try:
+            items.append(queue.get(timeout=0.1))
+        except Exception:  # queue.Empty: every worker that started has reported
+            return items
 
 
 def stage_summary(records: list[dict]) -> list[str]:

@@ -37,6 +37,14 @@ class Runtime:
     run_id: str | None = None
 
 
+def local_workers(executor: dict) -> int:
+    """Concurrent tasks of a local executor: `n_workers`, null meaning one per core for processes (one for
+    the others: sync runs one task at a time, and threads share one interpreter's GIL)."""
+    if executor.get("n_workers") is not None:
+        return int(executor["n_workers"])
+    return (os.cpu_count() or 1) if executor.get("name") == "processes" else 1
+
+
 def thread_counts(executor: dict) -> dict:
     """Torch threads per task, so that concurrent tasks share the cores instead of oversubscribing them."""
     cores = os.cpu_count() or 1
@@ -49,7 +57,7 @@ def thread_counts(executor: dict) -> dict:
             auto = {"threads_per_task": max(1, cores // slots), "threads_aggregate": cores}
         return {"threads_per_task": int(executor.get("task_threads") or auto["threads_per_task"]),
                 "threads_aggregate": int(executor.get("train_threads") or auto["threads_aggregate"])}
-    slots = int(executor.get("n_workers") or 1)
+    slots = local_workers(executor)
     return {"threads_per_task": max(1, cores // slots), "threads_aggregate": cores}
 
 

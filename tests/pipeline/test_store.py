@@ -221,7 +221,8 @@ def test_pipeline_runs_into_a_memory_store(memory_root, tmp_path):
     from pipeline.__main__ import run
     from tests.conftest import compose_config
 
-    config = compose_config(["+experiment=smoke", "scene.n_train=1", "scene.n_test=1", "progress=false"],
+    config = compose_config(["+experiment=smoke", "scene.n_train=1", "scene.n_test=1", "progress=false",
+                             "executor=threads"],
                             store_root=memory_root)
     manifest = run(config, tmp_path / "run")
     store = Store(memory_root)
