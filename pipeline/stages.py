@@ -416,6 +416,19 @@ def keep_best_metric(train: dict, has_val: bool) -> str | None:
     return str(metric)
 
 
+def patience_epochs(train: dict, keep_best: str | None) -> int | None:
+    """`train.patience` checked: None (train every epoch) or the epochs without a better `keep_best` after which
+    training stops."""
+    patience = train.get("patience")
+    if patience is None:
+        return None
+    if isinstance(patience, bool) or not isinstance(patience, int) or patience < 1:
+        raise ValueError(f"train.patience must be an integer >= 1 (or null), got {patience!r}")
+    if keep_best is None:
+        raise ValueError("train.patience needs train.keep_best (the validation metric that must improve)")
+    return patience
+
+
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):
     """TrainParams from the train stage's config subtrees (model, train, loss); also the config check."""
     from components.learn.params import TrainParams
@@ -425,7 +438,7 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
     if unknown:
         raise ValueError(f"model: unknown key(s) {', '.join(map(repr, unknown))}")
     architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
-    train = {k: v for k, v in params["train"].items() if k not in ("replicate", "keep_best")}
+    train = {k: v for k, v in params["train"].items() if k not in ("replicate", "keep_best", "patience")}
     replicate = params["train"].get("replicate", 0)
     if isinstance(replicate, bool) or not isinstance(replicate, int) or replicate < 0:
         raise ValueError(f"train.replicate must be an integer >= 0, got {replicate!r}")
@@ -463,8 +476,11 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     # `+train.keep_best=val_loss` (or val_accuracy, ...; absent by default, so default keys stay): the weights
     # of the epoch best on the validation scenes rather than of the last epoch
     keep_best = keep_best_metric(params["train"], has_val=val is not None)
+    # `+train.patience=N` (with keep_best): stop once N epochs in a row bring no better validation metric
+    patience = patience_epochs(params["train"], keep_best)
     result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device, val=val,
-                       resume_dir=ctx.work_dir, keep_best=keep_best is not None, best_metric=keep_best or "val_loss")
+                       resume_dir=ctx.work_dir, keep_best=keep_best is not None, best_metric=keep_best or "val_loss",
+                       patience=patience)
     blob = np.frombuffer(state_dict_to_bytes(result.state_dict, {"model_config": canonical_json(result.model_config)}),
                          dtype=np.uint8)
     history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)
@@ -474,6 +490,7 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
                                 "blank_depth": blank_depth, "checkpoint_format": "safetensors",
                                 **({"best_epoch": result.best_epoch, "best_metric": keep_best} if keep_best else {}),
+                                **({"epochs_trained": len(result.history), "patience": patience} if patience else {}),
                                 **_torch_runtime(ctx)})
 
 

@@ -72,12 +72,14 @@ def validate_config(config: dict, robot: bool = True) -> None:
 
 def _validate_model(config: dict) -> None:
     """The network and training settings, checked as the train stage will read them (before labelling)."""
-    from pipeline.stages import keep_best_metric, train_params_from_config
+    from pipeline.stages import keep_best_metric, patience_epochs, train_params_from_config
 
     try:
         train_params_from_config({"model": select(config, "model"), "train": select(config, "train"),
                                   "loss": select(config, "loss")})
-        keep_best_metric(select(config, "train"), has_val=int(select(config, "scene").get("n_val") or 0) > 0)
+        keep_best = keep_best_metric(select(config, "train"),
+                                     has_val=int(select(config, "scene").get("n_val") or 0) > 0)
+        patience_epochs(select(config, "train"), keep_best)
     except ValueError as err:
         raise ConfigError(f"model / train / loss: {err}") from None
     if not isinstance(select(config, "model").get("blank_depth", False), bool):

@@ -132,6 +132,7 @@ class ReachabilityModule(L.LightningModule):
         self.resume_file: str | None = None  # set by train_fcn(resume_dir=...): a checkpoint after every epoch
         self.best_epoch: int | None = None
         self.best_state: dict[str, Tensor] | None = None
+        self.patience: int | None = None  # with keep_best: stop after this many epochs without a better one
 
     def forward(self, x: Tensor) -> Tensor:
         return self.model(x)  # [B, 1, H, W] logits
@@ -193,6 +194,11 @@ class ReachabilityModule(L.LightningModule):
         if self.keep_best is not None and self._improves(entry.get(self.keep_best)):
             self.best_epoch = entry["epoch"]
             self.best_state = {k: v.detach().to("cpu", copy=True) for k, v in self.model.state_dict().items()}
+        if self.patience is not None and self.best_epoch is not None and \
+                entry["epoch"] - self.best_epoch >= self.patience:
+            self.trainer.should_stop = True
+            log.info(f"early stop: no better {self.keep_best} in the {self.patience} epochs after epoch "
+                     f"{self.best_epoch + 1}")
         if self.resume_file is not None:  # write elsewhere, then rename: a kill never leaves half a file
             tmp = f"{self.resume_file}.tmp"
             self.trainer.save_checkpoint(tmp)

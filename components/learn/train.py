@@ -174,7 +174,7 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
               val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu",
               keep_best: bool = False, best_metric: str = "val_loss",
-              resume_dir: str | os.PathLike | None = None) -> TrainResult:
+              resume_dir: str | os.PathLike | None = None, patience: int | None = None) -> TrainResult:
     """Train a fresh VGG16FCN on scenes x [N, 8, H, W] float32, y [N, H, W] uint8, mask [N, H, W] bool.
 
     Deterministic: the same inputs, params and device give bit-identical weights on CPU (weights drawn after
@@ -190,7 +190,8 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     time); their metrics are in `history` / `val_history`. keep_best (needs val): return the weights of
     the epoch with the best `best_metric` (one of BEST_METRICS; ties keep the earlier epoch) instead of
     the last epoch's, and say which in `best_epoch`. The best weights are a copy kept in memory, not a
-    checkpoint file.
+    checkpoint file. patience (needs keep_best): stop after this many epochs in a row without a better
+    `best_metric` (early stopping: the epochs after the best one only confirm it).
     """
     if not isinstance(params, TrainParams):
         raise TypeError(f"params must be a TrainParams, got {type(params).__name__}")
@@ -200,6 +201,9 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         check_scene_arrays(*val, name="val")  # its H, W may differ from the training set's: the net is an FCN
     if keep_best and val is None:
         raise ValueError("keep_best=True needs validation scenes (val=...) to choose the best epoch")
+    if patience is not None and (not keep_best or isinstance(patience, bool) or int(patience) != patience
+                                 or patience < 1):
+        raise ValueError(f"patience must be an integer >= 1 and needs keep_best=True, got {patience!r}")
     if best_metric not in BEST_METRICS:
         raise ValueError(f"best_metric must be one of {BEST_METRICS}, got {best_metric!r}")
     model_config = model_config_for(params, int(x.shape[1]))
@@ -212,6 +216,7 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
                                     weight_decay=params.weight_decay, alpha=params.alpha, gamma=params.gamma,
                                     targeted=params.targeted, channels_last=parse_device(device)[0] == "cpu")
         module.keep_best = best_metric if keep_best else None
+        module.patience = patience
         data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val)
         logger = CSVLogger(save_dir=log_dir, name="", version="")
         accelerator, devices = _lightning_devices(device)

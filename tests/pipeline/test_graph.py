@@ -144,3 +144,8 @@ def test_train_keep_best_retrains_only_and_bad_values_are_named():
         validate_config(compose_config(["+experiment=smoke", "+train.keep_best=loss"]))
     with pytest.raises(Exception, match="train.keep_best needs validation scenes"):
         validate_config(compose_config(["+experiment=smoke", "+train.keep_best=val_accuracy", "scene.n_val=0"]))
+    assert _changed(base, _keys(["+train.keep_best=val_loss", "+train.patience=3"])) == ["evaluate", "train"]
+    with pytest.raises(Exception, match="train.patience needs train.keep_best"):
+        validate_config(compose_config(["+experiment=smoke", "+train.patience=3"]))
+    with pytest.raises(Exception, match="train.patience must be an integer >= 1"):
+        validate_config(compose_config(["+experiment=smoke", "+train.keep_best=val_loss", "+train.patience=0"]))

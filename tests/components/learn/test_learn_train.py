@@ -193,6 +193,29 @@ def test_keep_best_returns_the_best_epochs_weights(scenes, val_scenes, tmp_path)
         assert any(not np.array_equal(last.state_dict[k], result.state_dict[k]) for k in last.state_dict)
 
 
+def test_patience_stops_after_the_epochs_that_bring_nothing_better(scenes, val_scenes, tmp_path):
+    """Early stopping follows the full run's history: it stops `patience` epochs after the best epoch seen so
+    far, with that epoch's weights, and the epochs it ran are the full run's (same seeds, same batches)."""
+    full = train_fcn(*scenes, small_params(max_epochs=5), tmp_path / "full", val=val_scenes, keep_best=True,
+                     best_metric="val_accuracy")
+    scores = [h["val_accuracy"] for h in full.val_history]
+    best, stop = 0, len(scores)  # replay the rule on the full history: ties keep the earlier epoch
+    for epoch, score in enumerate(scores):
+        if score > scores[best]:
+            best = epoch
+        if epoch - best >= 1:
+            stop = epoch + 1
+            break
+    early = train_fcn(*scenes, small_params(max_epochs=5), tmp_path / "early", val=val_scenes, keep_best=True,
+                      best_metric="val_accuracy", patience=1)
+    assert len(early.history) == stop and early.history == full.history[:stop]
+    assert early.best_epoch == best
+    if stop == len(scores):  # nothing to stop early: the same run
+        assert early.best_epoch == full.best_epoch
+    with pytest.raises(ValueError, match="patience must be an integer >= 1 and needs keep_best"):
+        train_fcn(*scenes, small_params(max_epochs=1), tmp_path / "bad", val=val_scenes, patience=2)
+
+
 def test_keep_best_needs_val_and_a_known_metric(scenes, tmp_path):
     with pytest.raises(ValueError, match="keep_best=True needs validation scenes"):
         train_fcn(*scenes, small_params(max_epochs=1), tmp_path, keep_best=True)
