@@ -66,6 +66,26 @@ def _query(mesh: trimesh.Trimesh, query):
     return result
 
 
+class KeptIntersector:
+    """One mesh's embree scene kept for many queries: built on the first query and released by `release()`,
+    both inside the lock, as `_query` does for a single query. Rebuilding the scene per query was a third of
+    the grasp sampler's time (tens of queries per object)."""
+
+    def __init__(self, mesh: trimesh.Trimesh):
+        self.mesh = mesh
+        self._intersector = None
+
+    def query(self, query):
+        with EMBREE_LOCK:
+            if self._intersector is None:
+                self._intersector = _intersector_class()(self.mesh)
+            return query(self._intersector)
+
+    def release(self) -> None:
+        with EMBREE_LOCK:
+            self._intersector = None  # the only reference: the scene goes inside the lock
+
+
 def contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     """[n] bool: points strictly inside the closed mesh (trimesh's ray test), serialised."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -74,8 +94,10 @@ def contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     return _query(mesh, lambda intersector: np.asarray(intersector.contains_points(points), dtype=bool))
 
 
-def first_hit_faces(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, max_rays: int) -> np.ndarray:
-    """[n] int64: the first face each ray hits, -1 on a miss (directions unit), serialised."""
+def first_hit_faces(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, max_rays: int,
+                    kept: KeptIntersector | None = None) -> np.ndarray:
+    """[n] int64: the first face each ray hits, -1 on a miss (directions unit), serialised. `kept`: the mesh's
+    kept scene (else one is built for this query and released)."""
     faces = np.full(len(origins), -1, dtype=np.int64)
     if len(origins) == 0 or len(mesh.faces) == 0:
         return faces
@@ -85,7 +107,10 @@ def first_hit_faces(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.n
             stop = min(len(origins), start + max_rays)
             faces[start:stop] = intersector.intersects_first(origins[start:stop], directions[start:stop])
 
-    _query(mesh, query)
+    if kept is not None:
+        kept.query(query)
+    else:
+        _query(mesh, query)
     return faces
 
 

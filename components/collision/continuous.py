@@ -166,18 +166,15 @@ class SegmentCertifier:
         with torch.no_grad():
             poses = exact.link_poses(torch.as_tensor(q_u, device=self.model.device, dtype=self.model.dtype))
         out, touching = np.empty(len(q_u)), np.zeros(len(q_u), dtype=bool)
+        gaps, order = self._env_box_gaps(poses, kind_u, entity_u)
         for i in range(len(q_u)):
             if kind_u[i] == 0:
                 link = int(entity_u[i])
-                geometry = exact.geometry[link]
-                obj = geometry.fcl_object
+                obj = exact.geometry[link].fcl_object
                 obj.setTransform(fcl_transform(poses[i, link]))
-                hull = np.asarray(geometry.hull.vertices) @ poses[i, link, :3, :3].T + poses[i, link, :3, 3]
-                lo, hi = hull.min(axis=0), hull.max(axis=0)
-                gaps = np.linalg.norm(np.maximum(0.0, np.maximum(exact.env_lo - hi, lo - exact.env_hi)), axis=1)
                 best = np.inf
-                for e in np.argsort(gaps):
-                    if gaps[e] >= best:
+                for e in order[i]:
+                    if gaps[i, e] >= best:
                         break
                     env = exact.env_objects[e]
                     d = fcl.distance(obj, env, request, fcl.DistanceResult())
@@ -195,6 +192,24 @@ class SegmentCertifier:
                     touching[i] = True
             out[i] = -1.0 if touching[i] else max(best, 0.0)
         return out[inverse.reshape(-1)], touching[inverse.reshape(-1)]
+
+    def _env_box_gaps(self, poses: np.ndarray, kind: np.ndarray, entity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For the link items (kind 0) at their link poses [n, L, 4, 4]: the gap between the link hull's world
+        box and each environment object's box [n, E], and the objects nearest box first [n, E] (rows of other
+        items are unused). One batched transform per link instead of one per item."""
+        exact = self.exact
+        n, n_env = len(kind), len(exact.env_lo)
+        lo, hi = np.zeros((n, 3)), np.zeros((n, 3))
+        items = np.nonzero(kind == 0)[0]
+        for link in np.unique(entity[items]):
+            rows = items[entity[items] == link]
+            pose = poses[rows, int(link)]  # [k, 4, 4]
+            hull = np.asarray(exact.geometry[int(link)].hull.vertices) @ pose[:, :3, :3].transpose(0, 2, 1) \
+                + pose[:, None, :3, 3]  # [k, V, 3]
+            lo[rows], hi[rows] = hull.min(axis=1), hull.max(axis=1)
+        gaps = np.linalg.norm(np.maximum(0.0, np.maximum(exact.env_lo[None] - hi[:, None],
+                                                         lo[:, None] - exact.env_hi[None])), axis=2)  # [n, E]
+        return gaps, np.argsort(gaps, axis=1) if n_env else np.zeros((n, 0), dtype=np.int64)
 
     def _motion(self, lo_q: np.ndarray, hi_q: np.ndarray, R: np.ndarray, kind: np.ndarray,
                 entity: np.ndarray) -> np.ndarray:

@@ -8,7 +8,9 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from components.embree import first_hit_faces
+import contextlib
+
+from components.embree import KeptIntersector, first_hit_faces
 
 MAX_RAYS_PER_CALL = 1 << 20  # bounds the temporaries of one embree call (~100 MB)
 
@@ -21,6 +23,17 @@ class MeshRaycaster:
         self.face_normals = np.asarray(mesh.face_normals, dtype=np.float64)  # [F, 3], zero rows for degenerate faces
         self.face_origins = np.asarray(mesh.triangles[:, 0], dtype=np.float64)  # [F, 3]
         self.face_centroids = np.asarray(mesh.triangles_center, dtype=np.float64)  # [F, 3]
+        self._kept: KeptIntersector | None = None
+
+    @contextlib.contextmanager
+    def kept(self):
+        """Inside: every query of this caster uses one embree scene, built once (else one per query)."""
+        self._kept = KeptIntersector(self.mesh)
+        try:
+            yield self
+        finally:
+            self._kept.release()
+            self._kept = None
 
     def first_hits(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """origins, directions: [n, 3] (directions need not be unit).
@@ -34,7 +47,7 @@ class MeshRaycaster:
         if len(self.mesh.faces) == 0 or n == 0:
             return faces, distances
         units = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-        faces = first_hit_faces(self.mesh, origins, units, MAX_RAYS_PER_CALL)
+        faces = first_hit_faces(self.mesh, origins, units, MAX_RAYS_PER_CALL, kept=self._kept)
         hit = np.flatnonzero(faces >= 0)
         distances[hit] = self._plane_distances(faces[hit], origins[hit], units[hit])
         return faces, distances

@@ -82,22 +82,24 @@ def propose_grasps(scene: SceneGeometry, camera: Camera, params: GraspParams, se
                                                 list(range(len(object_meshes))) + [OBSTACLE])
     scene_caster = MeshRaycaster(scene_mesh)
 
-    pixels, points, normals, owners = _first_object_hits(scene_caster, face_owner, camera)
-    if pixels.size == 0:
-        return GraspProposals.empty()
+    with scene_caster.kept():  # one embree scene per mesh for all of its queries
+        pixels, points, normals, owners = _first_object_hits(scene_caster, face_owner, camera)
+        if pixels.size == 0:
+            return GraspProposals.empty()
 
-    probe_starts, probe_ends = hand_probe_segments(params)
-    chosen = []  # per object: (pixel rows of `pixels`, best candidate, score, contacts, contact normals)
-    for k, mesh in enumerate(object_meshes):
-        rows = np.flatnonzero(owners == k)
-        if rows.size == 0:
-            continue
-        object_caster = MeshRaycaster(mesh)
-        collision_caster = scene_caster if params.collide_with == "scene" else object_caster
-        best, score, contacts, contact_normals = _best_grasps(
-            points[rows], normals[rows], object_caster, collision_caster, params, probe_starts, probe_ends)
-        keep = best >= 0
-        chosen.append((rows[keep], best[keep], score[keep], contacts[keep], contact_normals[keep]))
+        probe_starts, probe_ends = hand_probe_segments(params)
+        chosen = []  # per object: (pixel rows of `pixels`, best candidate, score, contacts, contact normals)
+        for k, mesh in enumerate(object_meshes):
+            rows = np.flatnonzero(owners == k)
+            if rows.size == 0:
+                continue
+            object_caster = MeshRaycaster(mesh)
+            collision_caster = scene_caster if params.collide_with == "scene" else object_caster
+            with object_caster.kept():
+                best, score, contacts, contact_normals = _best_grasps(
+                    points[rows], normals[rows], object_caster, collision_caster, params, probe_starts, probe_ends)
+            keep = best >= 0
+            chosen.append((rows[keep], best[keep], score[keep], contacts[keep], contact_normals[keep]))
     if not chosen or sum(c[0].size for c in chosen) == 0:
         return GraspProposals.empty()
 

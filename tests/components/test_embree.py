@@ -43,3 +43,28 @@ def test_first_hit_faces_in_chunks_equal_one_call():
     assert np.array_equal(whole, chunked) and (whole >= 0).any() and (whole < 0).any()
     reference = mesh.ray.intersects_first(origins, directions)
     assert np.array_equal(whole, reference)
+
+
+def test_a_kept_scene_answers_as_a_fresh_one_per_query_and_is_released():
+    from components.embree import KeptIntersector
+    from components.grasps.raycast import MeshRaycaster
+
+    mesh = trimesh.creation.annulus(r_min=0.03, r_max=0.04, height=0.08)
+    rng = np.random.default_rng(1)
+    origins = rng.random((500, 3)) * 0.2 - 0.1
+    directions = rng.normal(size=(500, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    fresh = first_hit_faces(mesh, origins, directions, max_rays=128)
+    assert (fresh >= 0).any() and (fresh < 0).any()
+    kept = KeptIntersector(mesh)
+    for _ in range(3):  # one scene, several queries, in chunks as well
+        np.testing.assert_array_equal(first_hit_faces(mesh, origins, directions, max_rays=128, kept=kept), fresh)
+    kept.release()
+    assert kept._intersector is None
+    caster = MeshRaycaster(mesh)
+    expected = caster.first_hits(origins, directions)
+    with caster.kept():
+        assert caster._kept is not None
+        for got, want in zip(caster.first_hits(origins, directions), expected):
+            np.testing.assert_array_equal(got, want)
+    assert caster._kept is None  # released on leaving, and later queries build their own again
