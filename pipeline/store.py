@@ -136,164 +136,56 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
     zarr.consolidate_metadata(path, zarr_format=3)
 
 
-class Store:
-    def __init__(self, root: str | os.PathLike, storage_options: dict | None = None, cache_scope: str | None = None):
-        # cache_scope (a run's id): verified arrays are shared between the reads of that scope (_ArrayCache)
-        self.cache_scope = cache_scope
-        self.url = is_url(root)
-        self.storage_options = dict(storage_options or {})
-        if self.url:
-            import fsspec
+class LocalFiles:
+    """A store in a local folder. An artifact is written into a dot-named temp folder beside its final name
+    and renamed into place: atomic on one POSIX filesystem."""
 
-            self.fs, path = fsspec.core.url_to_fs(str(root), **self.storage_options)
-            self._base = path.rstrip("/")
-            self.root: Path | str = self.fs.unstrip_protocol(self._base)
-            protocols = self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,)
-            self._local_fs = "file" in protocols  # folders must exist before files go in
-        else:
-            self.fs = None
-            self.root = Path(root).expanduser().absolute()
+    url = False
 
-    # ---------------------------------------------------------------- paths
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root).expanduser().absolute()
 
-    def path(self, stage: str, key: str) -> Path | str:
-        """The artifact's location: a local Path, or a full URL for an fsspec store."""
-        if self.url:
-            return self.fs.unstrip_protocol(self._fspath(stage, key))
-        return self.root / stage / key
+    def location(self, *parts: str) -> Path:
+        """What the user sees for parts under the root (a Path here)."""
+        return self.root.joinpath(*parts)
 
-    def _fspath(self, *parts: str) -> str:
-        return "/".join([self._base, *parts])
+    def probe(self, name: str) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
+        (self.root / name).write_bytes(b"")
+        (self.root / name).unlink()
 
-    def __repr__(self) -> str:
-        return f"Store({str(self.root)!r})"
+    def read_bytes(self, rel: str) -> bytes:
+        return (self.root / rel).read_bytes()
 
-    # ---------------------------------------------------------------- setup
+    def write_small(self, rel: str, data: bytes) -> None:
+        tmp = self.root / f"{rel}.{uuid.uuid4().hex}"
+        tmp.write_bytes(data)
+        os.replace(tmp, self.root / rel)
 
-    def prepare(self, clean_tmp_after_s: float | None = 3600.0) -> None:
-        """Create the root, or fail now (before any task runs) with the culprit named; check the store's
-        format marker (write it into a new store); remove temp leftovers older than clean_tmp_after_s."""
-        probe = f".probe-{uuid.uuid4().hex}"
-        try:
-            if self.url:
-                self.fs.makedirs(self._base, exist_ok=True)
-                self.fs.pipe_file(self._fspath(probe), b"")
-                self.fs.rm_file(self._fspath(probe))
-            else:
-                self.root.mkdir(parents=True, exist_ok=True)
-                (self.root / probe).write_bytes(b"")
-                (self.root / probe).unlink()
-        except Exception as err:  # OSError locally; fsspec backends raise their own types
-            raise StoreError(f"store.root={str(self.root)!r} is not writable: {err}") from err
-        self._check_marker()
-        if clean_tmp_after_s is not None:
-            self.clean_tmp(clean_tmp_after_s)
+    def folders(self, path: str | None = None) -> list[str]:
+        """Sub-folders of `path` (the root when None), as paths this backend takes back."""
+        return [e.path for e in os.scandir(str(self.root) if path is None else path) if e.is_dir()]
 
-    def _read_bytes(self, rel: str) -> bytes | None:
-        try:
-            if self.url:
-                return self.fs.cat_file(self._fspath(rel))
-            return (self.root / rel).read_bytes()
-        except (FileNotFoundError, NotADirectoryError):  # the latter: a file where a folder should be
-            return None
+    def newest_mtime(self, path: str) -> float | None:
+        return max([os.stat(path).st_mtime] + [os.stat(os.path.join(d, f)).st_mtime
+                                               for d, _, files in os.walk(path) for f in files])
 
-    def _check_marker(self) -> None:
-        raw = self._read_bytes(MARKER)
-        if raw is None:
-            data = json.dumps({"store_format": STORE_FORMAT}).encode()
-            if self.url:
-                self.fs.pipe_file(self._fspath(MARKER), data)
-            else:
-                tmp = self.root / f"{MARKER}.{uuid.uuid4().hex}"
-                tmp.write_bytes(data)
-                os.replace(tmp, self.root / MARKER)
-            return
-        try:
-            found = json.loads(raw).get("store_format")
-        except (ValueError, AttributeError):
-            found = "unreadable"
-        if found != STORE_FORMAT:
-            raise StoreError(f"store.root={str(self.root)!r} holds a store of format {found!r} ({MARKER}); this "
-                             f"version reads format {STORE_FORMAT}: use a new store.root or delete the old store")
-
-    def clean_tmp(self, older_than_s: float) -> list[str]:
-        """Remove temp leftovers (`.tmp-*` of killed runs) older than older_than_s; returns what went.
-        Age keeps a concurrent run's work in progress safe (a temp folder lives for one write)."""
-        removed, now = [], time.time()
-        for stage_dir in self._list(self._base if self.url else str(self.root)):
-            if os.path.basename(stage_dir).startswith("."):
-                continue
-            for entry in self._list(stage_dir):
-                if not os.path.basename(entry).startswith(TMP_PREFIX):
-                    continue
-                mtime = self._mtime(entry)
-                if mtime is not None and now - mtime > older_than_s:
-                    self._rmtree(entry)
-                    removed.append(entry)
-        return removed
-
-    def _list(self, path: str) -> list[str]:
-        try:
-            if self.url:
-                return [e["name"] for e in self.fs.ls(path, detail=True) if e.get("type") == "directory"]
-            return [e.path for e in os.scandir(path) if e.is_dir()]
-        except (FileNotFoundError, NotADirectoryError):
-            return []
-
-    def _mtime(self, path: str) -> float | None:
-        """Newest modification time under path (None when the backend does not say)."""
-        try:
-            if not self.url:
-                return max([os.stat(path).st_mtime] + [os.stat(os.path.join(d, f)).st_mtime
-                                                       for d, _, files in os.walk(path) for f in files])
-            stamps = []
-            for info in self.fs.find(path, detail=True).values():
-                for field in ("mtime", "LastModified", "updated", "created"):
-                    value = info.get(field)
-                    if value is not None:
-                        stamps.append(value.timestamp() if hasattr(value, "timestamp") else float(value))
-                        break
-            return max(stamps) if stamps else None
-        except (OSError, ValueError, TypeError):
-            return None
-
-    def _rmtree(self, path: str) -> None:
-        if self.url:
-            try:
-                self.fs.rm(path, recursive=True)
-            except FileNotFoundError:
-                pass
-        else:
-            shutil.rmtree(path, ignore_errors=True)
-
-    # ---------------------------------------------------------------- resumable work
+    def rmtree(self, path: str) -> None:
+        shutil.rmtree(path, ignore_errors=True)
 
     def work_dir(self, stage: str, key: str) -> Path | None:
-        """A local folder kept for (stage, key) until its artifact is written: a task keeps work there that
-        a later run with the same key may pick up (training checkpoints). None on an object store (a task
-        there starts over). Under `.work/`, which no artifact check reads."""
-        if self.url:
-            return None
         path = self.root / WORK_DIR / stage / key
         path.mkdir(parents=True, exist_ok=True)
         return path
 
     def drop_work_dir(self, stage: str, key: str) -> None:
-        if not self.url:
-            shutil.rmtree(self.root / WORK_DIR / stage / key, ignore_errors=True)
-
-    # ---------------------------------------------------------------- artifacts
+        shutil.rmtree(self.root / WORK_DIR / stage / key, ignore_errors=True)
 
     def exists(self, stage: str, key: str) -> bool:
-        if self.url:
-            return self.fs.isfile(self._fspath(stage, key, "zarr.json"))
-        return (self.path(stage, key) / "zarr.json").is_file()
+        return (self.root / stage / key / "zarr.json").is_file()
 
-    def write(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> Path | str:
-        """Write to a dot-named temp group beside the final one, then rename (or move) it into place."""
-        if self.url:
-            return self._write_remote(stage, key, output, attrs)
-        final = self.path(stage, key)
+    def publish(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> Path:
+        final = self.root / stage / key
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = final.parent / f"{TMP_PREFIX}{key}-{uuid.uuid4().hex}"
         try:
@@ -310,9 +202,91 @@ class Store:
             raise
         return final
 
-    def _write_remote(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> str:
-        tmp = self._fspath(stage, f"{TMP_PREFIX}{key}-{uuid.uuid4().hex}")
-        final = self._fspath(stage, key)
+    def open_group(self, stage: str, key: str):
+        return zarr.open_group(store=str(self.root / stage / key), mode="r", zarr_format=3)
+
+    def missing_arrays(self, stage: str, key: str, names: list[str]) -> list[str]:
+        """Arrays of a complete-looking artifact whose metadata is not there (one stat each)."""
+        path = self.root / stage / key
+        return [name for name in names if not (path / name / "zarr.json").is_file()]
+
+    def move_aside(self, stage: str, key: str, target: str) -> Path | None:
+        final = self.root / stage / key
+        try:
+            os.rename(final, final.parent / target)
+        except FileNotFoundError:
+            return None
+        return final.parent / target
+
+
+class FsspecFiles:
+    """A store under an fsspec URL. The artifact's bytes are built in a local temp folder, uploaded under a
+    dot-named temp prefix and then moved file by file to the final prefix, the group's own `zarr.json` last:
+    an artifact "exists" once that file is there (on an object store the move is a copy then a delete per
+    object, not one atomic rename)."""
+
+    url = True
+
+    def __init__(self, root: str, storage_options: dict):
+        import fsspec
+
+        self.storage_options = storage_options
+        self.fs, path = fsspec.core.url_to_fs(str(root), **storage_options)
+        self.base = path.rstrip("/")
+        self.root = self.fs.unstrip_protocol(self.base)
+        protocols = self.fs.protocol if isinstance(self.fs.protocol, tuple) else (self.fs.protocol,)
+        self.local_fs = "file" in protocols  # folders must exist before files go in
+
+    def path(self, *parts: str) -> str:
+        """The backend's own path (no protocol) of parts under the root."""
+        return "/".join([self.base, *parts])
+
+    def location(self, *parts: str) -> str:
+        return self.fs.unstrip_protocol(self.path(*parts))
+
+    def probe(self, name: str) -> None:
+        self.fs.makedirs(self.base, exist_ok=True)
+        self.fs.pipe_file(self.path(name), b"")
+        self.fs.rm_file(self.path(name))
+
+    def read_bytes(self, rel: str) -> bytes:
+        return self.fs.cat_file(self.path(rel))
+
+    def write_small(self, rel: str, data: bytes) -> None:
+        self.fs.pipe_file(self.path(rel), data)
+
+    def folders(self, path: str | None = None) -> list[str]:
+        return [e["name"] for e in self.fs.ls(self.base if path is None else path, detail=True)
+                if e.get("type") == "directory"]
+
+    def newest_mtime(self, path: str) -> float | None:
+        stamps = []
+        for info in self.fs.find(path, detail=True).values():
+            for field in ("mtime", "LastModified", "updated", "created"):
+                value = info.get(field)
+                if value is not None:
+                    stamps.append(value.timestamp() if hasattr(value, "timestamp") else float(value))
+                    break
+        return max(stamps) if stamps else None
+
+    def rmtree(self, path: str) -> None:
+        try:
+            self.fs.rm(path, recursive=True)
+        except FileNotFoundError:
+            pass
+
+    def work_dir(self, stage: str, key: str) -> None:
+        return None  # a task on an object store starts over
+
+    def drop_work_dir(self, stage: str, key: str) -> None:
+        pass
+
+    def exists(self, stage: str, key: str) -> bool:
+        return self.fs.isfile(self.path(stage, key, "zarr.json"))
+
+    def publish(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> str:
+        tmp = self.path(stage, f"{TMP_PREFIX}{key}-{uuid.uuid4().hex}")
+        final = self.path(stage, key)
         try:
             with tempfile.TemporaryDirectory(prefix="reachfcn-artifact-") as local:
                 _write_group(local, output, attrs)
@@ -321,34 +295,152 @@ class Store:
                 for rel in files:
                     self._put(os.path.join(local, rel), f"{tmp}/{rel.replace(os.sep, '/')}")
             if self.exists(stage, key):
-                self._rmtree(tmp)  # another run finished it first: same bytes by construction
-                return self.path(stage, key)
+                self.rmtree(tmp)  # another run finished it first: same bytes by construction
+                return self.location(stage, key)
             # The group's own zarr.json last: until it is there the artifact does not exist.
             ordered = [rel for rel in files if rel != "zarr.json"] + ["zarr.json"]
             for rel in ordered:
                 rel = rel.replace(os.sep, "/")
-                if self._local_fs:
+                if self.local_fs:
                     self.fs.makedirs(os.path.dirname(f"{final}/{rel}"), exist_ok=True)
                 self.fs.mv(f"{tmp}/{rel}", f"{final}/{rel}")
-            self._rmtree(tmp)
+            self.rmtree(tmp)
         except BaseException:
-            self._rmtree(tmp)
+            self.rmtree(tmp)
             raise
-        return self.path(stage, key)
+        return self.location(stage, key)
 
     def _put(self, local: str, remote: str) -> None:
-        if self._local_fs:
+        if self.local_fs:
             self.fs.makedirs(os.path.dirname(remote), exist_ok=True)
         self.fs.put_file(local, remote)
 
-    def _group(self, stage: str, key: str):
-        if self.url:
-            from zarr.storage import FsspecStore
+    def open_group(self, stage: str, key: str):
+        from zarr.storage import FsspecStore
 
-            store = FsspecStore.from_url(self.path(stage, key), storage_options=self.storage_options or None,
-                                         read_only=True)
-            return zarr.open_group(store=store, mode="r", zarr_format=3)
-        return zarr.open_group(store=str(self.path(stage, key)), mode="r", zarr_format=3)
+        store = FsspecStore.from_url(self.location(stage, key), storage_options=self.storage_options or None,
+                                     read_only=True)
+        return zarr.open_group(store=store, mode="r", zarr_format=3)
+
+    def missing_arrays(self, stage: str, key: str, names: list[str]) -> list[str]:
+        # one request per array on an object store; and zarr.json is moved into place last here, so its
+        # presence already says the arrays are
+        return []
+
+    def move_aside(self, stage: str, key: str, target: str) -> str | None:
+        final = self.path(stage, key)
+        try:
+            self.fs.rm_file(f"{final}/zarr.json")  # first: the artifact stops existing at once
+        except FileNotFoundError:
+            return None
+        try:
+            self.fs.mv(final, self.path(stage, target), recursive=True)
+        except FileNotFoundError:
+            pass
+        return self.location(stage, target)
+
+
+class Store:
+    """The artifacts of one `store.root`: the same protocol (marker, temp leftovers, atomic writes, checked
+    reads, quarantine) over a local folder (LocalFiles) or an fsspec URL (FsspecFiles)."""
+
+    def __init__(self, root: str | os.PathLike, storage_options: dict | None = None, cache_scope: str | None = None):
+        # cache_scope (a run's id): verified arrays are shared between the reads of that scope (_ArrayCache)
+        self.cache_scope = cache_scope
+        self.url = is_url(root)
+        self.storage_options = dict(storage_options or {})
+        self.files = FsspecFiles(str(root), self.storage_options) if self.url else LocalFiles(root)
+        self.root: Path | str = self.files.root
+
+    # ---------------------------------------------------------------- paths
+
+    def path(self, stage: str, key: str) -> Path | str:
+        """The artifact's location: a local Path, or a full URL for an fsspec store."""
+        return self.files.location(stage, key)
+
+    def __repr__(self) -> str:
+        return f"Store({str(self.root)!r})"
+
+    # ---------------------------------------------------------------- setup
+
+    def prepare(self, clean_tmp_after_s: float | None = 3600.0) -> None:
+        """Create the root, or fail now (before any task runs) with the culprit named; check the store's
+        format marker (write it into a new store); remove temp leftovers older than clean_tmp_after_s."""
+        try:
+            self.files.probe(f".probe-{uuid.uuid4().hex}")
+        except Exception as err:  # OSError locally; fsspec backends raise their own types
+            raise StoreError(f"store.root={str(self.root)!r} is not writable: {err}") from err
+        self._check_marker()
+        if clean_tmp_after_s is not None:
+            self.clean_tmp(clean_tmp_after_s)
+
+    def _read_bytes(self, rel: str) -> bytes | None:
+        try:
+            return self.files.read_bytes(rel)
+        except (FileNotFoundError, NotADirectoryError):  # the latter: a file where a folder should be
+            return None
+
+    def _check_marker(self) -> None:
+        raw = self._read_bytes(MARKER)
+        if raw is None:
+            self.files.write_small(MARKER, json.dumps({"store_format": STORE_FORMAT}).encode())
+            return
+        try:
+            found = json.loads(raw).get("store_format")
+        except (ValueError, AttributeError):
+            found = "unreadable"
+        if found != STORE_FORMAT:
+            raise StoreError(f"store.root={str(self.root)!r} holds a store of format {found!r} ({MARKER}); this "
+                             f"version reads format {STORE_FORMAT}: use a new store.root or delete the old store")
+
+    def clean_tmp(self, older_than_s: float) -> list[str]:
+        """Remove temp leftovers (`.tmp-*` of killed runs) older than older_than_s; returns what went.
+        Age keeps a concurrent run's work in progress safe (a temp folder lives for one write)."""
+        removed, now = [], time.time()
+        for stage_dir in self._folders(None):
+            if os.path.basename(stage_dir).startswith("."):
+                continue
+            for entry in self._folders(stage_dir):
+                if not os.path.basename(entry).startswith(TMP_PREFIX):
+                    continue
+                mtime = self._mtime(entry)
+                if mtime is not None and now - mtime > older_than_s:
+                    self.files.rmtree(entry)
+                    removed.append(entry)
+        return removed
+
+    def _folders(self, path: str | None) -> list[str]:
+        try:
+            return self.files.folders(path)
+        except (FileNotFoundError, NotADirectoryError):
+            return []
+
+    def _mtime(self, path: str) -> float | None:
+        """Newest modification time under path (None when the backend does not say)."""
+        try:
+            return self.files.newest_mtime(path)
+        except (OSError, ValueError, TypeError):
+            return None
+
+    # ---------------------------------------------------------------- resumable work
+
+    def work_dir(self, stage: str, key: str) -> Path | None:
+        """A local folder kept for (stage, key) until its artifact is written: a task keeps work there that
+        a later run with the same key may pick up (training checkpoints). None on an object store (a task
+        there starts over). Under `.work/`, which no artifact check reads."""
+        return self.files.work_dir(stage, key)
+
+    def drop_work_dir(self, stage: str, key: str) -> None:
+        self.files.drop_work_dir(stage, key)
+
+    # ---------------------------------------------------------------- artifacts
+
+    def exists(self, stage: str, key: str) -> bool:
+        return self.files.exists(stage, key)
+
+    def write(self, stage: str, key: str, output: StageOutput, attrs: dict[str, Any]) -> Path | str:
+        """Write to a dot-named temp group beside the final one, then rename (or move) it into place."""
+        return self.files.publish(stage, key, output, attrs)
 
     def open(self, stage: str, key: str, check: bool = True) -> ArtifactView:
         """Read access. Every array is checked against its recorded checksum when it is loaded (check=True):
@@ -357,7 +449,7 @@ class Store:
         if not self.exists(stage, key):
             raise StoreError(f"artifact {stage}/{key} is not in the store {self.root}")
         try:
-            group = self._group(stage, key)
+            group = self.files.open_group(stage, key)
             attrs = dict(group.attrs)
         except Exception as err:
             raise CorruptArtifact(f"artifact {path} is unreadable ({type(err).__name__}: {err})") from err
@@ -429,10 +521,7 @@ class Store:
         checksums = attrs.get("checksums")
         if not isinstance(checksums, dict):
             return found + [f"artifact {path} has no checksums attribute"]
-        if not self.url:  # one stat per array; on an object store each would be a request, and zarr.json
-            # is moved into place last there, so its presence already says the arrays are
-            found += [f"array {name!r} is missing" for name in sorted(checksums)
-                      if not (path / name / "zarr.json").is_file()]
+        found += [f"array {name!r} is missing" for name in self.files.missing_arrays(stage, key, sorted(checksums))]
         return found
 
     def problems(self, stage: str, key: str, full: bool) -> list[str]:
@@ -453,21 +542,4 @@ class Store:
     def quarantine(self, stage: str, key: str) -> Path | str | None:
         """Move a corrupt artifact aside to a dot-named sibling (no longer an artifact, kept for inspection);
         None when it was already gone (another run moved it)."""
-        target = f"{CORRUPT_PREFIX}{key}-{uuid.uuid4().hex}"
-        if self.url:
-            final = self._fspath(stage, key)
-            try:
-                self.fs.rm_file(f"{final}/zarr.json")  # first: the artifact stops existing at once
-            except FileNotFoundError:
-                return None
-            try:
-                self.fs.mv(final, self._fspath(stage, target), recursive=True)
-            except FileNotFoundError:
-                pass
-            return self.fs.unstrip_protocol(self._fspath(stage, target))
-        final = self.path(stage, key)
-        try:
-            os.rename(final, final.parent / target)
-        except FileNotFoundError:
-            return None
-        return final.parent / target
+        return self.files.move_aside(stage, key, f"{CORRUPT_PREFIX}{key}-{uuid.uuid4().hex}")

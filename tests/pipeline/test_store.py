@@ -108,7 +108,7 @@ def test_memory_url_round_trip(memory_root):
     assert view.attrs["extra"] == [1, 2]
     assert store.verify("scene", "k1") == [] and store.problems("scene", "k1", full=True) == []
     # Nothing but the artifact and the format marker: the temp prefix is gone.
-    names = store.fs.find(store._base)
+    names = store.files.fs.find(store.files.base)
     assert all("/scene/k1/" in n or n.endswith(MARKER) for n in names), names
 
 
@@ -127,7 +127,7 @@ def test_url_store_second_writer_discards_its_copy(memory_root):
     first.prepare()
     first.write("scene", "k1", _output(), {})
     second.write("scene", "k1", _output(), {})
-    assert not [n for n in first.fs.find(first._base) if "/." in n and not n.endswith(MARKER)]
+    assert not [n for n in first.files.fs.find(first.files.base) if "/." in n and not n.endswith(MARKER)]
     assert first.verify("scene", "k1") == []
 
 
@@ -137,7 +137,7 @@ def test_url_store_partial_move_is_not_an_artifact(memory_root):
     store = Store(memory_root)
     store.prepare()
     store.write("scene", "k1", _output(), {})
-    store.fs.rm_file(store._fspath("scene", "k1", "zarr.json"))
+    store.files.fs.rm_file(store.files.path("scene", "k1", "zarr.json"))
     assert not store.exists("scene", "k1")
     store.write("scene", "k1", _output(), {})
     assert store.exists("scene", "k1") and store.verify("scene", "k1") == []
