@@ -3,12 +3,11 @@
 The engine knows nothing of robots; the components know nothing of Dask or Zarr; this file is the seam."""
 from __future__ import annotations
 
-import threading
 import time
-from collections import OrderedDict
 
 import numpy as np
 
+from components.resources import RESOURCES
 from pipeline.keys import canonical_json, derive_seed
 from pipeline.stage import ArtifactView, RunContext, StageOutput, register
 
@@ -58,16 +57,9 @@ def robot_model(scene: ArtifactView, device: str = "cpu"):
     torch state that concurrent tasks should not share."""
     from components.robot.model import RobotModel, RobotSpec
 
-    cache = _MODELS.__dict__.setdefault("models", OrderedDict())
     key = (canonical_json(scene.attrs["robot"]), str(device))
-    if key not in cache:
-        cache[key] = RobotModel(RobotSpec.from_config(scene.attrs["robot"]), device=device)
-        while len(cache) > 4:
-            cache.popitem(last=False)
-    return cache[key]
-
-
-_MODELS = threading.local()
+    return RESOURCES.per_thread("robot-models", 4).get_or_build(
+        key, lambda: RobotModel(RobotSpec.from_config(scene.attrs["robot"]), device=device))
 
 
 def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict | None = None):
@@ -81,28 +73,18 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
     name = collision.get("name", "exact")
     if name not in ("exact", "fast"):
         raise ValueError(f"collision={name!r} is not one of exact, fast")
-    cache_key = (scene.key, str(device), canonical_json(collision))
-    with _CHECKER_LOCK:
-        if cache_key in _CHECKERS:
-            _CHECKERS.move_to_end(cache_key)
-            return _CHECKERS[cache_key]
-    geometry = scene_geometry(scene)
-    meshes = geometry.obstacle_parts() + geometry.object_meshes_world()  # tabletop, box: one part, the mesh
-    model = robot_model(scene, device)
-    if name == "exact":
-        checker = RobotCollisionChecker(model, meshes)
-    else:  # in front of the scene's exact checker, built once (prune has usually built it already)
-        checker = FastCollisionChecker(model, meshes, FastParams.from_dict(collision),
-                                       exact=collision_checker(scene, device, {"name": "exact"}))
-    with _CHECKER_LOCK:
-        _CHECKERS[cache_key] = checker
-        while len(_CHECKERS) > 4:
-            _CHECKERS.popitem(last=False)
-    return checker
+    def build():
+        geometry = scene_geometry(scene)
+        meshes = geometry.obstacle_parts() + geometry.object_meshes_world()  # tabletop, box: one part, the mesh
+        model = robot_model(scene, device)
+        if name == "exact":
+            return RobotCollisionChecker(model, meshes)
+        # in front of the scene's exact checker, built once (prune has usually built it already)
+        return FastCollisionChecker(model, meshes, FastParams.from_dict(collision),
+                                    exact=collision_checker(scene, device, {"name": "exact"}))
 
-
-_CHECKERS: "OrderedDict[tuple, object]" = OrderedDict()
-_CHECKER_LOCK = threading.Lock()
+    return RESOURCES.memo("collision-checkers", 4).get_or_build((scene.key, str(device), canonical_json(collision)),
+                                                                build)
 
 
 # ---------------------------------------------------------------- per-scene stages (registration order = DAG order)

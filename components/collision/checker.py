@@ -28,6 +28,7 @@ satisfy the CollisionChecker protocol below.
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -96,7 +97,37 @@ class PathBatch:
         return self.first
 
 
+class PerThreadStats:
+    """A checker's counters, one set per thread. Why: a checker kept for a scene (components/resources.py) may
+    serve two tasks of one process at once (executor=threads), and each reports its own counts. Reading gives
+    this thread's counters (fresh ones of the checker's `stats_type` on a thread's first read); assigning
+    replaces this thread's."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.slot = f"_{name}_per_thread"
+
+    def _local(self, obj) -> threading.local:
+        local = obj.__dict__.get(self.slot)
+        if local is None:
+            local = obj.__dict__.setdefault(self.slot, threading.local())
+        return local
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        local = self._local(obj)
+        if not hasattr(local, "value"):
+            local.value = obj.stats_type()
+        return local.value
+
+    def __set__(self, obj, value) -> None:
+        self._local(obj).value = value
+
+
 class RobotCollisionChecker:
+    stats = PerThreadStats()
+    stats_type = CheckStats
+
     def __init__(self, model: RobotModel, environment_meshes: list[trimesh.Trimesh], self_collision_samples: int = 3000,
                  self_collision_seed: int = 0, fk_chunk: int = 16384):
         self.model = model
@@ -112,7 +143,6 @@ class RobotCollisionChecker:
         self.env_hi = np.array([m.bounds[1] for m in self.environment]).reshape(-1, 3)
         self.env_closed = [bool(m.is_watertight) for m in self.environment]
         self.request = fcl.CollisionRequest()
-        self.stats = CheckStats()
 
         self.self_pairs: SelfCollisionPairs = compute_self_collision_pairs(
             model, dict(zip(self.links, self.geometry)), self_collision_samples, self_collision_seed)

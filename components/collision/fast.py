@@ -26,15 +26,16 @@ import numpy as np
 import torch
 import trimesh
 
-from components.collision.checker import CheckStats, PathBatch, RobotCollisionChecker
+from components.collision.checker import CheckStats, PathBatch, PerThreadStats, RobotCollisionChecker
 from components.collision.sdf import SceneDistanceField, SDFParams
 from components.collision.spheres import fit_link_spheres, link_fit_params
 from components.disk_cache import load_arrays, store_arrays
 from components.params import params_from_dict
 from components.robot.model import RobotModel
+from components.resources import RESOURCES
 
 _PAD_RADIUS = -1e3  # padding spheres: always clear
-_TABLES: dict[tuple, tuple] = {}  # joint-space self-pair tables, per robot and parameters (and on disk)
+_TABLES = RESOURCES.memo("pair-tables")  # joint-space self-pair tables, per robot and parameters (and on disk)
 _TABLE_KIND = "pair-tables-v1"
 
 
@@ -78,13 +79,15 @@ class FastCollisionChecker:
     """Same public API as RobotCollisionChecker (gripper_in_collision, first_collisions,
     path_first_collision, in_collision) with identical results."""
 
+    stats = PerThreadStats()
+    stats_type = FastStats
+
     def __init__(self, model: RobotModel, environment_meshes: list[trimesh.Trimesh], params: FastParams | None = None,
                  exact: RobotCollisionChecker | None = None):
         self.params = params or FastParams()
         self.model = model
         self.exact = exact or RobotCollisionChecker(model, environment_meshes)
         self.links = self.exact.links
-        self.stats = FastStats()
         device, dtype = model.device, model.dtype
         fits = []
         for geometry in self.exact.geometry:

@@ -26,9 +26,10 @@ import torch
 
 from components.collision.geometry import LinkGeometry, aabbs_overlap, collide, fcl_transform, world_aabbs
 from components.disk_cache import load_json, store_json
+from components.resources import RESOURCES
 
 Pair = tuple[str, str]
-_CACHE: dict[tuple, "SelfCollisionPairs"] = {}
+_CACHE = RESOURCES.memo("self-collision-pairs")  # per robot (and on disk)
 _KIND = "self-pairs-v2"  # v2: pairs never seen colliding are checked
 
 

@@ -21,8 +21,9 @@ import numpy as np
 import trimesh
 
 from components.disk_cache import load_arrays, store_arrays
+from components.resources import RESOURCES
 
-_CACHE: dict[tuple, "LinkSpheres"] = {}
+_CACHE = RESOURCES.memo("link-spheres")  # per link hull and fit settings (and on disk)
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import threading
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +44,7 @@ import numpy as np
 import trimesh
 
 from components.corpus.registry import ObjectClass
+from components.resources import RESOURCES
 
 SHAPENET_SYNSETS = {"mug": "03797390", "bowl": "02880940", "bottle": "02876657", "can": "02946921",
                     "jar": "03593526", "camera": "02942699", "cap": "02954340", "laptop": "03642806",
@@ -226,25 +226,15 @@ def load_mesh(path: Path, *, key: str, options: LoaderOptions) -> tuple[np.ndarr
 # a class of files
 
 
-_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-_CACHE_LOCK = threading.Lock()
 CACHE_MAX = 2048
+_CACHE = RESOURCES.memo("corpus-meshes", CACHE_MAX)
 
 
 def cached_load(path: Path, key: str, options: LoaderOptions) -> tuple[np.ndarray, np.ndarray]:
     """load_mesh memoised per process on (path, size, mtime, options): every scene task builds a Corpus."""
     stat = path.stat()
     cache_key = (str(path), stat.st_size, stat.st_mtime_ns, key, options)
-    with _CACHE_LOCK:
-        hit = _CACHE.get(cache_key)
-    if hit is not None:
-        return hit
-    arrays = load_mesh(path, key=key, options=options)
-    with _CACHE_LOCK:
-        if len(_CACHE) >= CACHE_MAX:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[cache_key] = arrays
-    return arrays
+    return _CACHE.get_or_build(cache_key, lambda: load_mesh(path, key=key, options=options))
 
 
 @dataclass
