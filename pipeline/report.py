@@ -570,6 +570,16 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
         cells = [("" if n not in by_size else f"{_pct(by_size[n]['metrics']['accuracy'])} / {_dep_txt(by_size[n])}")
                  for n in sizes]
         lines.append(f"| {base} | {noise} | {_model_name(curve[0])} | " + " | ".join(cells) + " |")
+    if any(_tuned(r) is not None for c in curves.values() for r in c):
+        lines += ["", "The same runs at the threshold their validation scenes choose, and threshold-free (accuracy at "
+                  "the tuned threshold / AUROC, %):", "",
+                  "| experiment | noise | model | " + " | ".join(str(n) for n in sizes) + " |",
+                  "|---|---|---|" + "---:|" * len(sizes)]
+        for (base, noise, variant, _, _), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
+                                                                                          VARIANTS.index(kv[0][2]))):
+            by_size = {r["scenes"]["train"]: r for r in curve}
+            cells = [("" if n not in by_size else f"{_pct(_tuned(by_size[n]))} / {_auroc(by_size[n])}") for n in sizes]
+            lines.append(f"| {base} | {noise} | {_model_name(curve[0])} | " + " | ".join(cells) + " |")
     try:
         from components.evaluate.figures import _pyplot
 

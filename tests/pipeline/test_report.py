@@ -136,3 +136,14 @@ def test_tuned_table_scores_each_model_at_its_own_validation_threshold():
     assert "| 81.8 / 71.3 / 75.4 | +6.4 | +10.5 |" in line
     del blind["metrics"]["tuned"]  # an evaluate from before the tuned threshold: no figure, no gain
     assert "| 81.8 / 71.3 / n/a | n/a | +10.5 |" in tuned_table([full, cf, blind])[2]
+
+
+def test_learning_curve_lists_each_size_at_p_half_and_at_the_tuned_threshold(tmp_path):
+    from pipeline.report import learning_curve_section
+
+    small, large = _row("varied_tabletop", accuracy=0.70, train=150), _row("varied_tabletop", accuracy=0.80, train=1200)
+    small["metrics"]["tuned"], large["metrics"]["tuned"] = {"test_accuracy": 0.72}, {"test_accuracy": 0.818}
+    large["metrics"]["auroc"] = 0.894
+    text = "\n".join(learning_curve_section([large, small], tmp_path / "results.md", tmp_path / "img"))
+    assert "| varied_tabletop | none | VGG16-FCN + pixel path | 70.0 / n/a | 80.0 / n/a |" in text
+    assert "| varied_tabletop | none | VGG16-FCN + pixel path | 72.0 / 90.0 | 81.8 / 89.4 |" in text
