@@ -13,6 +13,7 @@ faults per step, a sign of the allocator handing memory back to the kernel and f
 - bare           plain loop, deterministic algorithms off
 - bare_det       the same with torch.use_deterministic_algorithms(True) (what Trainer(deterministic=True) sets)
 - bare_cl        bare, model and input in channels_last memory layout
+- bare_cl_bf16   bare_cl under torch.autocast(cpu, bfloat16): convolutions in bf16 (AMX on CPUs that have it)
 - bare_1thread   bare with 1 torch thread (against --threads)
 - bare_compile   bare with torch.compile(model) (its compile time is reported apart)
 - lightning_old  the Trainer exactly as train_fcn configured it before this benchmark
@@ -43,7 +44,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-ALL = ("bare", "bare_det", "bare_det_nofill", "bare_det_nofill_cl", "bare_cl", "bare_1thread", "lightning_old",
+ALL = ("bare", "bare_det", "bare_det_nofill", "bare_det_nofill_cl", "bare_cl", "bare_cl_bf16", "bare_1thread", "lightning_old",
        "lightning_nolog", "lightning_nodet", "train_fcn", "train_fcn_val", "bare_compile")
 
 
@@ -60,7 +61,7 @@ def faults() -> int:
 
 
 def bare(x, y, mask, args, deterministic=False, channels_last=False, threads=None, compile_=False,
-         fill: bool = True) -> dict:
+         fill: bool = True, bf16: bool = False) -> dict:
     from components.learn.fcn import VGG16FCN
     from components.learn.focal import sigmoid_focal_loss
 
@@ -87,7 +88,9 @@ def bare(x, y, mask, args, deterministic=False, channels_last=False, threads=Non
             f0, c0, t0 = faults(), time.process_time(), time.perf_counter()
             if channels_last:
                 xb = xb.contiguous(memory_format=torch.channels_last)
-            logits = net(xb)[:, 0]
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):  # AMX / AVX512-BF16 where the CPU has it
+                logits = net(xb)[:, 0]
+            logits = logits.float()
             loss = sigmoid_focal_loss(logits, yb.to(logits.dtype), 0.25, 2.0, mask=mb)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -208,6 +211,7 @@ def main() -> None:
         "bare_det_nofill": lambda: bare(x, y, mask, args, deterministic=True, fill=False),
         "bare_det_nofill_cl": lambda: bare(x, y, mask, args, deterministic=True, fill=False, channels_last=True),
         "bare_cl": lambda: bare(x, y, mask, args, channels_last=True),
+        "bare_cl_bf16": lambda: bare(x, y, mask, args, channels_last=True, bf16=True),
         "bare_1thread": lambda: bare(x, y, mask, args, threads=1),
         "bare_compile": lambda: bare(x, y, mask, args, compile_=True),
         "lightning_old": lambda: lightning(x, y, mask, args),

@@ -347,7 +347,8 @@ def _scatter(values_fn, mask: Tensor, rows: Tensor, training: bool, anchor: Tens
     a tensor of the graph, keeps the output attached to it so that backward still runs)."""
     out = rows.new_zeros(mask.shape) + 0.0 * anchor.sum()  # [B, H, W]
     if rows.shape[0] >= 2 or (rows.shape[0] == 1 and not training):
-        out = out.masked_scatter(mask, values_fn()[:, 0])
+        values = values_fn()[:, 0]
+        out = out.to(values.dtype).masked_scatter(mask, values)  # bf16 under autocast: the values' dtype
     return out[:, None]
 
 

@@ -144,7 +144,8 @@ class ReachabilityModule(L.LightningModule):
 
     def training_step(self, batch, batch_idx: int) -> Tensor:
         x, y, mask = batch  # [B, 8, H, W] float32, [B, H, W] uint8, [B, H, W] bool
-        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0]  # [B, H, W]
+        # .float(): under bf16 autocast the loss is still taken in fp32 (a no-op at 32-bit precision)
+        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0].float()  # [B, H, W]
         loss = self._loss(logits, y, mask)
         n = x.shape[0]
         self.log("train_loss", loss, on_step=True, on_epoch=True, batch_size=n)
@@ -154,7 +155,7 @@ class ReachabilityModule(L.LightningModule):
 
     def validation_step(self, batch, batch_idx: int) -> None:
         x, y, mask = batch
-        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0]  # [B, H, W]
+        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0].float()  # [B, H, W]
         loss = self._loss(logits, y, mask)
         n = x.shape[0]
         self.log("val_loss", loss, on_step=False, on_epoch=True, batch_size=n)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 ARCHITECTURES = ("vgg16_fcn", "pixel_mlp")
+PRECISIONS = ("32", "bf16")  # training arithmetic: fp32, or bfloat16 autocast (AMX / AVX512-BF16 CPUs, recent GPUs)
 BEST_METRICS = ("val_loss", "val_accuracy", "val_safety", "val_recall")  # the loss lowest, the others highest
 
 
@@ -32,6 +33,7 @@ class TrainParams:
     targeted: bool = True  # loss on proposal pixels only; False = over all pixels (the ablation)
     seed: int = 0
     num_threads: int | None = None  # torch intra-op threads during training; None leaves torch's setting
+    precision: str = "32"  # "32" | "bf16": the forward and backward under bfloat16 autocast (weights, loss fp32)
 
     def __post_init__(self):
         if not self.width > 0:
@@ -88,6 +90,12 @@ def _coerce(key: str, value):
         if not isinstance(value, (bool, np.bool_)):
             raise ValueError(f"TrainParams.{key} must be a bool, got {value!r}")
         return bool(value)
+    if key == "precision":
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = str(value)  # `train.precision=32` on the command line is an int
+        if value not in PRECISIONS:
+            raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {value!r}")
+        return str(value)
     if key == "arch":
         if value not in ARCHITECTURES:
             raise ValueError(f"TrainParams.arch must be one of {ARCHITECTURES}, got {value!r}")

@@ -221,6 +221,7 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         logger = CSVLogger(save_dir=log_dir, name="", version="")
         accelerator, devices = _lightning_devices(device)
         trainer = L.Trainer(accelerator=accelerator, devices=devices, max_epochs=params.max_epochs, deterministic=True,
+                            precision="bf16-mixed" if params.precision == "bf16" else "32-true",
                             logger=logger, log_every_n_steps=1, enable_checkpointing=False,
                             enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
                             limit_val_batches=1.0 if val is not None else 0)

@@ -282,3 +282,18 @@ def test_lightning_sets_the_epoch_of_the_shuffle(scenes, tmp_path, monkeypatch):
     monkeypatch.setattr(module.EpochShuffle, "set_epoch", lambda self, e: seen.append(e) or real(self, e))
     train_fcn(*scenes, small_params(max_epochs=3), tmp_path)
     assert sorted(set(seen)) == [0, 1, 2]
+
+
+def test_bf16_precision_trains_deterministically_close_to_fp32(scenes, val_scenes, tmp_path):
+    """train.precision=bf16: the pixel-path network under bfloat16 autocast (the proposal scatter included),
+    the same bytes twice, and a loss near the fp32 run's (same seed, same batches)."""
+    pixel = dict(arch="vgg16_fcn", pixel_path=True, context_channels=4, pixel_hidden=16, proposal_pixels=True)
+    a = train_fcn(*scenes, small_params(max_epochs=1, precision="bf16", **pixel), tmp_path / "a", val=val_scenes)
+    b = train_fcn(*scenes, small_params(max_epochs=1, precision="bf16", **pixel), tmp_path / "b", val=val_scenes)
+    fp32 = train_fcn(*scenes, small_params(max_epochs=1, **pixel), tmp_path / "c", val=val_scenes)
+    assert state_dict_to_bytes(a.state_dict) == state_dict_to_bytes(b.state_dict)
+    assert a.history[0]["train_loss"] == pytest.approx(fp32.history[0]["train_loss"], rel=0.05)
+    assert all(v.dtype == np.float32 for v in a.state_dict.values() if v.dtype.kind == "f")  # weights stay fp32
+    with pytest.raises(ValueError, match="train.precision must be one of 32, bf16"):
+        TrainParams.from_dict({"precision": "fp16"})
+    assert TrainParams.from_dict({"precision": 32}).precision == "32"  # the command line's int
