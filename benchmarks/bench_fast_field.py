@@ -32,7 +32,7 @@ def plan_check_jobs(run_dir: str, n_scenes: int) -> list[tuple[dict, dict, np.nd
     import zarr
 
     import pipeline.stages  # noqa: F401  (registers the stages)
-    from pipeline.store import Store
+    from pipeline.engine.store import Store
 
     manifest = json.loads((Path(run_dir) / "manifest.json").read_text())
     store = Store(manifest["store"])
@@ -52,7 +52,8 @@ def main() -> None:
     args = parser.parse_args()
     import torch
 
-    from pipeline.stage import STAGES, RunContext
+    from pipeline.engine.stage import RunContext
+    from pipeline.stages import STAGES
 
     torch.set_num_threads(args.threads)
     jobs = plan_check_jobs(args.run_dir, args.scenes)

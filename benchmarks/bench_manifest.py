@@ -34,7 +34,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args()
-    from pipeline.store import Store
+    from pipeline.engine.store import Store
 
     with tempfile.TemporaryDirectory(prefix="bench-manifest-") as folder:
         overrides = ["camera.width=640", "camera.height=480", "grasps.max_proposals=4000", f"scene.n_train={args.scenes}",

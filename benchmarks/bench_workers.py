@@ -4,7 +4,7 @@
 
 Runs the label stages (scene, grasps, ik, prune, plan_check; no render, no training) of N scenes of the
 default configuration (scale=cpu: 160x120, every proposal) through the pipeline's own graph builder and
-executor (pipeline/execute.py), each worker count on a LocalCluster of its own and into a fresh store.
+executor (pipeline/engine/execute.py), each worker count on a LocalCluster of its own and into a fresh store.
 The workers are warmed (imports, one tiny IK) before the clock starts, so the figure is steady-state
 throughput; cluster start-up is reported separately. Prints seconds, scenes/s, grasps/s and the speedup."""
 from __future__ import annotations
@@ -54,15 +54,15 @@ def main() -> None:
     from omegaconf import OmegaConf
 
     import pipeline.stages  # noqa: F401
-    from pipeline.execute import Runtime, build_graph, open_cluster, run_on_client
-    from pipeline.graph import build_tasks
-    from pipeline.store import Store
+    from pipeline.engine.execute import Runtime, build_graph, open_cluster, run_on_client
+    from pipeline.layout import build_tasks
+    from pipeline.engine.store import Store
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"scene.n_train={args.scenes}", "scene.n_test=1", "++scene.n_val=0",
                                                        "store.root=/tmp/unused", *args.overrides])
     config = OmegaConf.to_container(cfg, resolve=True)
-    tasks = [t for t in build_tasks(config) if t.stage in LABEL_STAGES and t.split == "train"]
+    tasks = [t for t in build_tasks(config) if t.stage in LABEL_STAGES and t.labels["split"] == "train"]
     n_scenes = sum(1 for t in tasks if t.stage == "scene")
     results = []
     for workers in args.workers:
@@ -71,7 +71,7 @@ def main() -> None:
             store = Store(Path(folder) / "store")
             store.prepare()
             runtime = Runtime(store_root=str(store.root), device="cpu", threads_per_task=1, threads_aggregate=1,
-                              log_dir=None, verify=False)
+                              log_dir=None, verify=False, registry="pipeline.stages:REGISTRY")
             started = time.perf_counter()
             with open_cluster(executor) as client:
                 client.run(_warm)

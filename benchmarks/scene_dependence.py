@@ -60,7 +60,7 @@ def main(argv=None) -> None:
     from components.robot.ik import IKParams, solve_ik
     from components.robot.model import RobotModel, RobotSpec
     from components.world import sample_scene, scene_seed
-    from pipeline.keys import derive_seed
+    from pipeline.engine.keys import derive_seed
     from pipeline.stages import camera_from_config
     from tests.conftest import compose_config
 

@@ -29,7 +29,8 @@ def main() -> None:
     import components.collision.checker as checker_module
     import components.collision.self_collision as self_collision
     from benchmarks.bench_fast_field import plan_check_jobs
-    from pipeline.stage import STAGES, RunContext
+    from pipeline.engine.stage import RunContext
+    from pipeline.stages import STAGES
 
     torch.set_num_threads(1)
     current = self_collision.compute_self_collision_pairs

@@ -13,9 +13,9 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from pipeline.execute import ExecutorError, Runtime, TaskFailed, run_tasks, stage_summary, thread_counts
-from pipeline.graph import build_tasks
-from pipeline.store import Store, StoreError
+from pipeline.engine.execute import ExecutorError, Runtime, TaskFailed, run_tasks, stage_summary, thread_counts
+from pipeline.layout import build_tasks
+from pipeline.engine.store import Store, StoreError
 from pipeline.sweep import ROW_STATUS
 from pipeline.validate import ConfigError, validate_config, validate_robot
 
@@ -34,7 +34,7 @@ class PreparedRun:
 
 def prepare(config: dict, run_dir: Path) -> PreparedRun:
     """Validate (before the store is touched) and build the run's tasks."""
-    import pipeline.stages  # noqa: F401  (registers the stages)
+    from pipeline.stages import REGISTRY_REF  # registers the stages
 
     validate_config(config, robot=False)
     store_cfg = config["store"]
@@ -47,7 +47,7 @@ def prepare(config: dict, run_dir: Path) -> PreparedRun:
     runtime = Runtime(store_root=str(store.root), device=str(config["device"]), log_dir=str(run_dir / "logs"),
                       storage_options=store_cfg.get("storage_options") or {},
                       verify=bool(store_cfg.get("verify", True)), audit=bool(store_cfg.get("audit", False)),
-                      aggregate_device=executor.get("train_device"),
+                      aggregate_device=executor.get("train_device"), registry=REGISTRY_REF,
                       **thread_counts(executor))
     return PreparedRun(config, run_dir, store, tasks, runtime)
 

@@ -6,7 +6,7 @@ Each row's job validates its config and builds its tasks (`defer`); the sweep's 
 rows share, e.g. the scenes and labels of a model and its baselines, is one node, computed once), runs
 the graph, and writes every row's manifest and status as its own run would. In a row's manifest a shared
 artifact is "computed" in the first row that lists it and "cached" (with `computed_by_row`) in the
-others. On one machine the rows' train / evaluate tasks run one at a time (pipeline.execute.build_graph
+others. On one machine the rows' train / evaluate tasks run one at a time (pipeline.engine.execute.build_graph
 chains them: each takes every core), while their label tasks share the pool.
 """
 from __future__ import annotations
@@ -56,8 +56,8 @@ def merge_tasks(task_lists: list[list]) -> list:
 def run_deferred() -> None:
     """Run every deferred row's tasks as one graph; write each row's manifest and row status."""
     from pipeline.__main__ import EXIT_CRASH, EXIT_ERROR, EXPECTED_ERRORS, finish, write_row_status
-    from pipeline.execute import run_tasks
-    from pipeline.plan import task_record
+    from pipeline.engine.execute import run_tasks
+    from pipeline.engine.plan import task_record
 
     rows = list(_ROWS)
     _ROWS.clear()

@@ -8,8 +8,24 @@ import time
 import numpy as np
 
 from components.resources import RESOURCES
-from pipeline.keys import canonical_json, derive_seed
-from pipeline.stage import ArtifactView, RunContext, StageOutput, register
+from pipeline.engine.keys import canonical_json, derive_seed
+from pipeline.engine.stage import ArtifactView, Registry, RunContext, StageOutput
+
+
+def _set_torch_threads(n: int) -> None:
+    """Before each task: torch's intra-op threads, so that concurrent tasks share the cores."""
+    import torch
+
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+
+
+# The application's stages, as the engine sees them (pipeline/engine; workers import this module through
+# REGISTRY_REF). STAGES is the same registry under the name the benchmarks and tests read it by.
+REGISTRY = Registry(thread_hook=_set_torch_threads)
+REGISTRY_REF = "pipeline.stages:REGISTRY"
+STAGES = REGISTRY
+register = REGISTRY.register
 
 # ---------------------------------------------------------------- helpers shared by adapters
 
@@ -290,7 +306,7 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
 
 
 @register("reference", "2", reads=("planner", "ik"), inputs=("scene", "grasps", "ik"),
-          roles=("val", "test"), imports=_LABEL_IMPORTS, key_params=_label_params(("ik",)),
+          groups=("val", "test"), imports=_LABEL_IMPORTS, key_params=_label_params(("ik",)),
           dims={"*": PROPOSAL})
 def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """Reference labels: each proposal labelled again by the same planner and IK solutions with its own
@@ -431,7 +447,7 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
 
 
 @register("train", "3", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
-          per_scene=False, resumable=True,
+          per_item=False, resumable=True,
           dims={"checkpoint": ("byte",), "history/*": ("epoch",)})
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The validation scenes are scored after every epoch (logged, and kept in `history/val_*`); they do
@@ -498,7 +514,7 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
 
 @register("evaluate", "5", reads=("evaluate",),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
-          per_scene=False,
+          per_item=False,
           dims={"p": ("scene", *PIXELS), "proposals/*": PROPOSAL})
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.breakdown import proposal_breakdown

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from pipeline.stage import select
+from pipeline.engine.stage import select
 
 
 class ConfigError(ValueError):

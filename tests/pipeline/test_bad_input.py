@@ -16,7 +16,7 @@ import pytest
 import torch
 import zarr
 
-from pipeline.store import Store
+from pipeline.engine.store import Store
 from tests.pipeline.test_faults import ROOT, manifest, n_artifacts, snapshot
 
 PANDA = Path(pybullet_data.getDataPath()) / "franka_panda"

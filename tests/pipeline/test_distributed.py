@@ -128,13 +128,13 @@ def test_a_restarted_worker_gets_the_preload_plugin():
     """The stages' imports run on every worker through a plugin: also on one restarted after the start."""
     from distributed import Client, LocalCluster
 
-    from pipeline.execute import preload_workers
-    from pipeline.worker_plugin import preload_seconds
+    from pipeline.engine.execute import preload_workers
+    from pipeline.engine.worker_plugin import preload_seconds
 
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         assert set(client.run(preload_seconds).values()) == {0.0}
-        assert preload_workers(client, ("encode",)) > 0.0
+        assert preload_workers(client, "pipeline.stages:REGISTRY", ("encode",)) > 0.0
         [before] = client.scheduler_info()["workers"]
         client.restart_workers([before])
         client.wait_for_workers(1)

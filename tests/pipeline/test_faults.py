@@ -15,7 +15,7 @@ from pathlib import Path
 import psutil
 import pytest
 
-from pipeline.store import Store
+from pipeline.engine.store import Store
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["+experiment=smoke", "scene.n_train=2", "scene.n_val=1", "scene.n_test=1", "progress=false"]

@@ -2,7 +2,7 @@
 import pytest
 
 import pipeline.stages  # noqa: F401
-from pipeline.graph import build_tasks
+from pipeline.layout import build_tasks
 from tests.conftest import compose_config
 
 STAGES = ["scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "train", "evaluate"]
@@ -10,7 +10,7 @@ STAGES = ["scene", "grasps", "ik", "prune", "plan_check", "reference", "render",
 
 def _keys(overrides):
     tasks = build_tasks(compose_config(["+experiment=smoke", *overrides]))
-    return {(t.stage, t.split, t.scene): t.key for t in tasks}
+    return {(t.stage, t.labels["split"], t.labels["scene"]): t.key for t in tasks}
 
 
 def _changed(a, b):
@@ -28,10 +28,10 @@ def test_graph_has_every_stage_per_scene_plus_aggregates(base):
     # train, val, test scenes; reference labels for the val and test scenes only
     assert counts == {**{s: 6 + 1 + 3 for s in STAGES[:8] if s != "reference"}, "reference": 1 + 3, "train": 1,
                       "evaluate": 1}
-    roles = [t.role for t in tasks if t.stage == "scene"]
+    roles = [t.labels["role"] for t in tasks if t.stage == "scene"]
     assert roles == ["train"] * 6 + ["val"] * 1 + ["test"] * 3
     scenes = [t for t in tasks if t.stage == "scene"]
-    assert [t.params["index"] for t in scenes if t.role != "test"] == list(range(7))  # val follows train
+    assert [t.params["index"] for t in scenes if t.labels["role"] != "test"] == list(range(7))  # val follows train
     assert len({t.key for t in tasks}) == len(tasks)
 
 
@@ -110,7 +110,7 @@ def test_seed_changes_scenes(base):
 def test_mixed_reuses_single_environment_keys():
     def per_scene_keys(experiment):
         tasks = build_tasks(compose_config([f"+experiment={experiment}", "scene.n_train=3", "scene.n_val=1", "scene.n_test=2"]))
-        return {t.key for t in tasks if t.split is not None}, tasks
+        return {t.key for t in tasks if t.labels["split"] is not None}, tasks
 
     tabletop, _ = per_scene_keys("tabletop_mugs")
     box, _ = per_scene_keys("box_mugs")
@@ -118,8 +118,8 @@ def test_mixed_reuses_single_environment_keys():
     assert mixed == tabletop | box and not tabletop & box
     scenes = [t for t in tasks if t.stage == "scene"]
     assert len(scenes) == 2 * (3 + 1 + 2)
-    assert sorted(t.scene for t in scenes if t.split == "train") == list(range(8))  # positions unique per split (train, then val)
-    assert {t.environment for t in scenes} == {"tabletop", "box"}
+    assert sorted(t.labels["scene"] for t in scenes if t.labels["split"] == "train") == list(range(8))  # positions unique per split (train, then val)
+    assert {t.labels["environment"] for t in scenes} == {"tabletop", "box"}
 
 
 def test_train_replicate_retrains_only(base):

@@ -1,6 +1,6 @@
 import pytest
 
-from pipeline.keys import canonical_json, content_key, derive_seed
+from pipeline.engine.keys import canonical_json, content_key, derive_seed
 
 
 def test_canonical_json_ignores_dict_order():

@@ -1,4 +1,4 @@
-"""The plan of a run (pipeline/plan.py) on a toy chain a -> b -> c, in-process: a fully cached re-run reads
+"""The plan of a run (pipeline/engine/plan.py) on a toy chain a -> b -> c, in-process: a fully cached re-run reads
 no array, and a corrupt cached artifact is caught exactly when a computing task reads it."""
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import pipeline.store as store_module
-from pipeline.execute import Runtime, TaskFailed, run_tasks
-from pipeline.graph import Task
-from pipeline.keys import content_key
-from pipeline.stage import STAGES, Stage, StageOutput
-from pipeline.store import Store
+import pipeline.engine.store as store_module
+from pipeline.engine.execute import Runtime, TaskFailed, run_tasks
+from pipeline.engine.graph import Task
+from pipeline.engine.keys import content_key
+from pipeline.engine.stage import Registry, StageOutput
+from pipeline.engine.store import Store
 
 SYNC = {"name": "sync", "n_workers": 1}
 
@@ -30,16 +30,21 @@ def _c(params, inputs, context):
     return StageOutput({"v": inputs["toy_b"]["v"] * 2.0})
 
 
+# Three toy stages in a registry of their own (the runtime names it for the workers)
+TOY = Registry()
+for _name, _fn, _inputs in (("toy_a", _a, ()), ("toy_b", _b, ("toy_a",)), ("toy_c", _c, ("toy_b",))):
+    TOY.register(_name, "1", reads=(), inputs=_inputs)(_fn)
+
+
 @pytest.fixture
-def chain(tmp_path, monkeypatch):
-    """Three toy stages (registered for this test only) and their tasks for one scene, in run order."""
-    for name, fn, inputs in (("toy_a", _a, ()), ("toy_b", _b, ("toy_a",)), ("toy_c", _c, ("toy_b",))):
-        monkeypatch.setitem(STAGES, name, Stage(name, "1", (), inputs, fn))
+def chain(tmp_path):
+    """The toy stages' tasks for one item, in run order."""
     tasks, keys = [], {}
     for name, inputs in (("toy_a", ()), ("toy_b", ("toy_a",)), ("toy_c", ("toy_b",))):
         params = {"scale": 3.0} if name == "toy_a" else {}
         keys[name] = content_key(name, "1", params, {i: keys[i] for i in inputs})
-        tasks.append(Task(name, keys[name], params, {i: (i, keys[i]) for i in inputs}, "train", 0, None, "train"))
+        tasks.append(Task(name, keys[name], params, {i: (i, keys[i]) for i in inputs},
+                          {"split": "train", "scene": 0, "environment": None, "role": "train"}))
     store = Store(tmp_path / "store")
     store.prepare()
     return tasks, store
@@ -47,7 +52,7 @@ def chain(tmp_path, monkeypatch):
 
 def runtime(store: Store, verify: bool = True, audit: bool = False) -> Runtime:
     return Runtime(store_root=str(store.root), device="cpu", threads_per_task=1, threads_aggregate=1, log_dir=None,
-                   verify=verify, audit=audit)
+                   verify=verify, audit=audit, registry="tests.pipeline.test_plan:TOY")
 
 
 @pytest.fixture

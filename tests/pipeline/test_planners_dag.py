@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 import pipeline.stages  # noqa: F401
-from pipeline.graph import build_tasks, per_scene_order
-from pipeline.stage import STAGES, Stage
+from pipeline.layout import build_tasks
+from pipeline.engine.graph import per_item_order
+from pipeline.engine.stage import Stage
+from pipeline.stages import STAGES
 from tests import contract_checks as cc
 from tests.conftest import compose_config
 
@@ -30,15 +32,15 @@ def test_optional_inputs_follow_the_planner():
     assert all(set(t.inputs) == {"scene", "grasps", "ik", "render"} for t in depth)
     # depth_snap labels follow the (noisy) render; snap labels do not
     def keys(*o):
-        return {(t.split, t.scene): t.key for t in _tasks(*o) if t.stage == "plan_check"}
+        return {(t.labels["split"], t.labels["scene"]): t.key for t in _tasks(*o) if t.stage == "plan_check"}
     assert keys("render=raycast") == keys()
     assert keys("planner=depth_snap", "render=raycast") != keys("planner=depth_snap")
     # a stage reading a later-registered stage is ordered after it, whatever the predicate says
-    order = [s.name for s in per_scene_order([s for s in STAGES.values() if s.per_scene])]
+    order = [s.name for s in per_item_order([s for s in STAGES.values() if s.per_item])]
     assert order.index("render") < order.index("plan_check") < order.index("encode")
     fake = [Stage("a", "1", (), (), None), Stage("b", "1", (), ("a",), None, True, (("c", lambda p: True),)),
             Stage("c", "1", (), ("a",), None)]
-    assert [s.name for s in per_scene_order(fake)] == ["a", "c", "b"]
+    assert [s.name for s in per_item_order(fake)] == ["a", "c", "b"]
     assert Stage("x", "1", (), ("a",), None, True, (("b", lambda p: p["on"]),)).active_inputs({"on": False}) == ("a",)
 
 

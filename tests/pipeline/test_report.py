@@ -84,8 +84,8 @@ def test_blocked_by_the_scene_is_balanced(tmp_path):
     import numpy as np
 
     from pipeline.report import blocking_metrics
-    from pipeline.stage import StageOutput
-    from pipeline.store import Store
+    from pipeline.engine.stage import StageOutput
+    from pipeline.engine.store import Store
 
     store = Store(tmp_path)
     store.prepare()

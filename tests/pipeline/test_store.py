@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import zarr
 
-from pipeline.stage import StageOutput
-from pipeline.store import Store, StoreError
+from pipeline.engine.stage import StageOutput
+from pipeline.engine.store import Store, StoreError
 
 
 def _output():
@@ -71,7 +71,7 @@ import json  # noqa: E402
 import time  # noqa: E402
 import uuid  # noqa: E402
 
-from pipeline.store import MARKER, CorruptArtifact  # noqa: E402
+from pipeline.engine.store import MARKER, CorruptArtifact  # noqa: E402
 
 
 def _files(root) -> dict[str, bytes]:

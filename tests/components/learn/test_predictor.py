@@ -10,8 +10,8 @@ from components.learn.encode import encode_scene
 from components.learn.fcn import VGG16FCN
 from components.learn.predictor import Proposals, ReachabilityPredictor, load_depth, load_proposals
 from components.learn.train import predict_proba, state_dict_to_bytes
-from pipeline.stage import StageOutput
-from pipeline.store import Store
+from pipeline.engine.stage import StageOutput
+from pipeline.engine.store import Store
 
 
 @pytest.fixture(scope="module")

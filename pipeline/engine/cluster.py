@@ -7,8 +7,8 @@ import logging
 
 import dask
 
-from pipeline.progress import StageProgress
-from pipeline.task import TaskFailed
+from pipeline.engine.progress import StageProgress
+from pipeline.engine.task import TaskFailed
 
 log = logging.getLogger("pipeline.run")
 
@@ -95,7 +95,7 @@ def _announce(client, address) -> None:
 
 
 def _check_resources(client, executor: dict, timeout: float) -> None:
-    """Fail now, not hang, when no worker can run train/evaluate."""
+    """Fail now, not hang, when no worker can run the aggregate tasks."""
     wanted = executor.get("train_resources") or {}
     try:
         client.wait_for_workers(1, timeout=timeout)
@@ -121,12 +121,12 @@ def _accepts_n_workers(client) -> bool:
     return "n_workers" in inspect.signature(client.scheduler_info).parameters
 
 
-def preload_workers(client, stage_names: tuple[str, ...]) -> float:
+def preload_workers(client, registry: str, stage_names: tuple[str, ...]) -> float:
     """Register the preload plugin (it runs on the workers connected now and on every later one); returns
     the slowest worker's import seconds."""
-    from pipeline.worker_plugin import PRELOAD_PLUGIN, PreloadPlugin, preload_seconds
+    from pipeline.engine.worker_plugin import PRELOAD_PLUGIN, PreloadPlugin, preload_seconds
 
-    client.register_plugin(PreloadPlugin(stage_names), name=PRELOAD_PLUGIN)
+    client.register_plugin(PreloadPlugin(registry, stage_names), name=PRELOAD_PLUGIN)
     return max(client.run(preload_seconds).values(), default=0.0)
 
 
@@ -135,7 +135,7 @@ def run_on_client(client, graph, progress: StageProgress | None = None, retries:
     rescheduled by the scheduler itself, up to distributed.scheduler.allowed-failures times)."""
     from distributed import KilledWorker, as_completed
 
-    task_keys = [k for k in dict(graph) if k not in ("collect", "labels-done")] if progress is not None else []
+    task_keys = [k for k in dict(graph) if k not in ("collect", "items-done")] if progress is not None else []
     futures = client.get(graph, [*task_keys, "collect"], sync=False, retries=retries or None)
     try:
         if progress is not None:

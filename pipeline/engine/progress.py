@@ -1,7 +1,7 @@
 """Progress of a run as log lines (logger "pipeline.progress"): Hydra sends them to the terminal and to
 the job's log file. One line at most every `interval_s`: per-stage counts done/total, and an ETA for the
-per-scene tasks from their rate so far; aggregates (train, evaluate) are counted as they finish, and
-training logs one line per epoch itself (components.learn.module).
+per-item tasks from their rate so far; aggregates are counted as they
+finish (a stage may log lines of its own, e.g. one per training epoch).
 
 The interval is short on a terminal and longer elsewhere (a log file needs a line every few seconds, not
 a redraw every half second)."""
@@ -38,13 +38,13 @@ def _duration(seconds: float) -> str:
 class StageProgress:
     """Counts finished tasks per stage; `line()` is what gets logged."""
 
-    def __init__(self, stages: list[str], per_scene: set[str], interval_s: float | None = None,
+    def __init__(self, stages: list[str], per_item: set[str], interval_s: float | None = None,
                  clock=time.monotonic):
         self.total: OrderedDict[str, int] = OrderedDict()
         for stage in stages:
             self.total[stage] = self.total.get(stage, 0) + 1
         self.done = {stage: 0 for stage in self.total}
-        self.per_scene = set(per_scene) & set(self.total)
+        self.per_item = set(per_item) & set(self.total)
         self.interval_s = default_interval() if interval_s is None else float(interval_s)
         self.clock = clock
         self.started = clock()
@@ -69,14 +69,14 @@ class StageProgress:
         now = self.clock() if now is None else now
         elapsed = now - self.started
         counts = " ".join(f"{stage} {self.done[stage]}/{n}" for stage, n in self.total.items())
-        scene_total = sum(self.total[s] for s in self.per_scene)
-        scene_done = sum(self.done[s] for s in self.per_scene)
-        if scene_total and scene_done < scene_total:
-            eta = (f"ETA labels {_duration(elapsed * (scene_total - scene_done) / scene_done)}" if scene_done
-                   else "ETA labels: after the first task")
+        item_total = sum(self.total[s] for s in self.per_item)
+        item_done = sum(self.done[s] for s in self.per_item)
+        if item_total and item_done < item_total:
+            eta = (f"ETA per-item tasks {_duration(elapsed * (item_total - item_done) / item_done)}" if item_done
+                   else "ETA per-item tasks: after the first task")
         elif any(self.done[s] < n for s, n in self.total.items()):
-            running = [s for s, n in self.total.items() if self.done[s] < n and s not in self.per_scene]
-            eta = f"labels done; {', '.join(running)} running"
+            running = [s for s, n in self.total.items() if self.done[s] < n and s not in self.per_item]
+            eta = f"per-item tasks done; {', '.join(running)} running"
         else:
             eta = "done"
         return f"{counts} | {_duration(elapsed)} elapsed, {eta}"

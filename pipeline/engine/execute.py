@@ -1,6 +1,6 @@
 """Run the task list as one Dask graph: on a local scheduler (threads, processes, sync) or on a
-dask.distributed cluster (pipeline/cluster.py), one record per task. The task protocol itself (what one
-task does in its worker) is pipeline/task.py."""
+dask.distributed cluster (pipeline/engine/cluster.py), one record per task. The task protocol itself (what
+one task does in its worker) is pipeline/engine/task.py."""
 from __future__ import annotations
 
 import concurrent.futures
@@ -20,13 +20,13 @@ import dask
 import dask.multiprocessing
 import dask.threaded
 
-from pipeline.cluster import ExecutorError, open_cluster, preload_workers, run_on_client
-from pipeline.graph import Task
-from pipeline.plan import plan_tasks
-from pipeline.progress import DaskProgress, StageProgress
-from pipeline.stage import STAGES
-from pipeline.store import Store
-from pipeline.task import RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, local_workers, run_task, thread_counts
+from pipeline.engine.cluster import ExecutorError, open_cluster, preload_workers, run_on_client
+from pipeline.engine.graph import Task
+from pipeline.engine.plan import plan_tasks
+from pipeline.engine.progress import DaskProgress, StageProgress
+from pipeline.engine.stage import load_registry
+from pipeline.engine.store import Store
+from pipeline.engine.task import RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, local_workers, run_task, thread_counts
 
 # the names callers import from here (the CLI, the sweep, benchmarks, tests)
 __all__ = ["ExecutorError", "RUN_SPECIFIC_SUFFIX", "Runtime", "TaskFailed", "build_graph", "open_cluster",
@@ -37,7 +37,7 @@ log = logging.getLogger("pipeline.run")
 
 @contextlib.contextmanager
 def _keep_streams():
-    """Undo any sys.stdout / sys.stderr swap that tasks run in this process leaked (see pipeline.task._real_stderr)."""
+    """Undo any sys.stdout / sys.stderr swap that tasks run in this process leaked (see pipeline.engine.task._real_stderr)."""
     streams = sys.stdout, sys.stderr
     try:
         yield
@@ -52,54 +52,53 @@ def _collect(*records: dict) -> list[dict]:
 def build_graph(tasks: list[Task], runtime: Runtime, executor: dict):
     """The one Dask graph every executor runs: a node per Task (dependencies follow the artifact inputs)
     plus "collect". Inputs outside `tasks` are taken as done (the plan found them cached). Aggregate
-    tasks (train, evaluate) sit in their own layer, annotated with `executor.train_resources`
-    (dask.distributed routes them to a worker that offers those resources).
+    tasks sit in their own layer, annotated with `executor.train_resources` (dask.distributed routes them
+    to a worker that offers those resources).
 
     On one machine (every executor but a joined cluster, `executor.address`) the aggregates also wait for
-    every per-scene task ("labels-done"): train takes all the cores for its torch threads, and a labelling
-    task still running beside it (a val or test scene) oversubscribes them. OpenMP threads that spin at
-    their barriers while a core is taken made a training step 2-3x slower (benchmarks/bench_train_step.py,
-    docs/benchmarks.md), which costs far more than the overlap gains. For the same reason the aggregates
-    run one after another there (in list order), as when several sweep rows share one graph."""
+    every per-item task ("items-done"): an aggregate takes all the cores for its threads, and a per-item
+    task still running beside it oversubscribes them. OpenMP threads that spin at their barriers while a
+    core is taken made a training step 2-3x slower (benchmarks/bench_train_step.py, docs/benchmarks.md),
+    which costs far more than the overlap gains. For the same reason the aggregates run one after another
+    there (in list order), as when several sweep rows share one graph."""
     from dask.highlevelgraph import HighLevelGraph, MaterializedLayer
 
-    per_scene, aggregate = {}, {}
+    registry = load_registry(runtime.registry)
+    per_item, aggregate = {}, {}
     ids = {task.id for task in tasks}
-    barrier = ("labels-done",) if not executor.get("address") and any(STAGES[t.stage].per_scene for t in tasks) \
+    barrier = ("items-done",) if not executor.get("address") and any(registry[t.stage].per_item for t in tasks) \
         else ()
     previous_aggregate: tuple = ()
     for task in tasks:
         # an input outside the list is settled already (cached): nothing to wait for
         deps = [f"{stage}-{key}" for stage, key in task.inputs.values() if f"{stage}-{key}" in ids]
-        if STAGES[task.stage].per_scene:
-            per_scene[task.id] = (run_task, task, runtime, *deps)
+        if registry[task.stage].per_item:
+            per_item[task.id] = (run_task, task, runtime, *deps)
         else:
             aggregate[task.id] = (run_task, task, runtime, *deps, *barrier, *previous_aggregate)
             if barrier:  # on one machine the aggregates (of several sweep rows) run one at a time: each
                 previous_aggregate = (task.id,)  # takes every core
     if barrier:
-        per_scene["labels-done"] = (_labels_done, *per_scene)
+        per_item["items-done"] = (_items_done, *per_item)
     resources = executor.get("train_resources") or None
-    layers = {"labels": MaterializedLayer(per_scene),
+    layers = {"per_item": MaterializedLayer(per_item),
               "aggregates": MaterializedLayer(aggregate, annotations={"resources": dict(resources)} if resources else None),
               "collect": MaterializedLayer({"collect": (_collect, *[t.id for t in tasks])})}
-    dependencies = {"labels": set(), "aggregates": {"labels"}, "collect": {"labels", "aggregates"}}
+    dependencies = {"per_item": set(), "aggregates": {"per_item"}, "collect": {"per_item", "aggregates"}}
     return HighLevelGraph(layers, dependencies)
 
 
-def _labels_done(*records: dict) -> dict:
+def _items_done(*records: dict) -> dict:
     """The barrier node: its value is passed to the aggregates' run_task as one more (ignored) upstream."""
-    return {"stage": "labels-done", "n": len(records)}
+    return {"stage": "items-done", "n": len(records)}
 
 
-def _preload(stage_names: tuple[str, ...]) -> float:
-    import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
-    from pipeline.stage import preload
-
-    return preload(stage_names)
+def _preload(registry: str, stage_names: tuple[str, ...]) -> float:
+    """In a worker: the application's stages (its registry's module), then what they import lazily."""
+    return load_registry(registry).preload(stage_names)
 
 
-def _process_worker_init(stage_names: tuple[str, ...], log_queue, level: int, preload_queue) -> None:
+def _process_worker_init(registry: str, stage_names: tuple[str, ...], log_queue, level: int, preload_queue) -> None:
     """A spawned worker's start: its log records go to the driver (terminal, Hydra's job log), then the imports
     (their seconds to `preload_queue`)."""
     root = logging.getLogger()
@@ -108,7 +107,7 @@ def _process_worker_init(stage_names: tuple[str, ...], log_queue, level: int, pr
     root.addHandler(logging.handlers.QueueHandler(log_queue))
     root.setLevel(level)
     _exit_with_parent()
-    preload_queue.put(_preload(stage_names))
+    preload_queue.put(_preload(registry, stage_names))
 
 
 def _exit_with_parent(interval_s: float = 0.5) -> None:
@@ -136,7 +135,7 @@ class _DriverLog(logging.Handler):
 
 def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: bool = True,
               timings: dict | None = None) -> list[dict]:
-    """Plan (pipeline/plan.py: which tasks compute, settled from the store before anything runs), then run
+    """Plan (pipeline/engine/plan.py: which tasks compute, settled from the store before anything runs), then run
     the graph of the tasks that compute; one record per task, in the order of `tasks`. `timings` (if
     given) receives `plan_seconds` and `preload_seconds`: the workers' module imports before the first
     task (in this process for local executors; the slowest worker for distributed ones; 0 when nothing
@@ -151,8 +150,9 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
         if progress:
             log.info(f"{len(plan.compute)} tasks to compute, {len(tasks) - len(plan.compute)} cached "
                      f"(plan {plan.seconds:.1f} s)")
+        registry = load_registry(runtime.registry)
         tracker = StageProgress([t.stage for t in plan.compute],
-                                per_scene={t.stage for t in plan.compute if STAGES[t.stage].per_scene}) \
+                                per_item={t.stage for t in plan.compute if registry[t.stage].per_item}) \
             if progress else None
         computed = {(r["stage"], r["key"]): r for r in _run_graph(plan.compute, runtime, executor, tracker, timings)}
     else:
@@ -173,12 +173,12 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
     stage_names = tuple(dict.fromkeys(t.stage for t in tasks))
     if kind == "distributed":
         with open_cluster(executor) as client:
-            timings["preload_seconds"] = preload_workers(client, stage_names)
+            timings["preload_seconds"] = preload_workers(client, runtime.registry, stage_names)
             return run_on_client(client, graph, progress, retries=int(executor.get("retries") or 0))
     graph = dict(graph)
     workers = local_workers(executor)
     if kind in ("sync", "threads"):  # process workers preload in their initializer
-        timings["preload_seconds"] = _preload(stage_names)
+        timings["preload_seconds"] = _preload(runtime.registry, stage_names)
     callbacks = DaskProgress(progress) if progress is not None else contextlib.nullcontext()
     if kind == "sync":
         with _keep_streams(), callbacks:
@@ -193,7 +193,8 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
         listener.start()
         pool = concurrent.futures.ProcessPoolExecutor(
             workers, mp_context=context, initializer=_process_worker_init,
-            initargs=(stage_names, log_queue, logging.getLogger().getEffectiveLevel(), preload_queue))
+            initargs=(runtime.registry, stage_names, log_queue, logging.getLogger().getEffectiveLevel(),
+                      preload_queue))
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
     try:

@@ -25,20 +25,20 @@ from typing import Any
 import numpy as np
 import zarr
 
-from pipeline.stage import ArtifactView, StageOutput
+from pipeline.engine.stage import ArtifactView, StageOutput
 
 STORE_FORMAT = 1  # bump when the on-disk layout of artifacts changes incompatibly
 MARKER = ".reachfcn-store.json"  # {"store_format": N} at the store root (dot-named: not an artifact)
 TMP_PREFIX = ".tmp-"  # work in progress, beside the final artifact
-WORK_DIR = ".work"  # resumable work of tasks whose artifact is not written yet (pipeline.store.Store.work_dir)
+WORK_DIR = ".work"  # resumable work of tasks whose artifact is not written yet (pipeline.engine.store.Store.work_dir)
 # zarr warns on every consolidation (from its event-loop thread, so a local catch_warnings misses it)
 warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part", module="zarr")
 CORRUPT_PREFIX = ".corrupt-"  # an artifact that failed verification, moved aside (kept for inspection)
 
 
 class _ArrayCache:
-    """Verified arrays of this process, by (run, store, stage, key, array, checksum): a scene's artifact is read by
-    five stages, and each read of a small array through zarr costs milliseconds. Artifacts never change
+    """Verified arrays of this process, by (run, store, stage, key, array, checksum): an item's artifact may be read by
+    several stages, and each read of a small array through zarr costs milliseconds. Artifacts never change
     under their key (a corrupt one is moved aside, and its recomputation has the same bytes), so a verified
     array stays valid. Cached arrays are read-only: a stage that wants to change one copies it. Bounded
     by bytes, least recently used first out."""

@@ -1,6 +1,7 @@
 """The task protocol: how one task runs in a worker (local thread or process, or a dask.distributed
 worker) and what it returns. A task computes one artifact unless the store already holds it, with its
-torch threads set for the kind of stage it is; plain data in (the Task, the Runtime) and out (a record)."""
+thread count set for the kind of stage it is (the registry's thread hook); plain data in (the Task, the
+Runtime) and out (a record)."""
 from __future__ import annotations
 
 import os
@@ -9,10 +10,10 @@ import time
 import traceback
 from dataclasses import dataclass, field
 
-from pipeline.graph import Task
-from pipeline.plan import task_record
-from pipeline.stage import STAGES, RunContext
-from pipeline.store import CorruptArtifact, Store
+from pipeline.engine.graph import Task
+from pipeline.engine.plan import task_record
+from pipeline.engine.stage import RunContext, load_registry
+from pipeline.engine.store import CorruptArtifact, Store
 
 RUN_SPECIFIC_SUFFIX = "_seconds"  # attrs named *_seconds are measurements of this run: manifest, not artifact
 
@@ -25,16 +26,17 @@ class TaskFailed(RuntimeError):
 class Runtime:
     store_root: str
     device: str
-    threads_per_task: int  # torch threads of a per-scene task; 0 = the worker's cores / its thread count
-    threads_aggregate: int  # torch threads of train / evaluate; 0 = the worker's cores
+    threads_per_task: int  # threads of a per-item task; 0 = the worker's cores / its thread count
+    threads_aggregate: int  # threads of an aggregate task; 0 = the worker's cores
     log_dir: str | None
     storage_options: dict = field(default_factory=dict)
     verify: bool = True  # re-hash a cached artifact a computing task reads (a corrupt one is moved aside, recomputed)
-    audit: bool = False  # re-hash every cached artifact, read or not (see pipeline/plan.py)
-    aggregate_device: str | None = None  # device of train / evaluate (None = device)
-    # one per run_tasks call: tasks of one run share the arrays they read (pipeline.store's array cache),
+    audit: bool = False  # re-hash every cached artifact, read or not (see pipeline/engine/plan.py)
+    aggregate_device: str | None = None  # device of the aggregate tasks (None = device)
+    # one per run_tasks call: tasks of one run share the arrays they read (pipeline.engine.store's array cache),
     # verified once; a later run reads (and verifies) them again
     run_id: str | None = None
+    registry: str = ""  # "module:attribute" of the application's Registry, imported by every worker
 
 
 def local_workers(executor: dict) -> int:
@@ -46,7 +48,7 @@ def local_workers(executor: dict) -> int:
 
 
 def thread_counts(executor: dict) -> dict:
-    """Torch threads per task, so that concurrent tasks share the cores instead of oversubscribing them."""
+    """Threads per task (the registry's thread hook sets them), so that concurrent tasks share the cores instead of oversubscribing them."""
     cores = os.cpu_count() or 1
     kind = executor.get("name", "threads")
     if kind == "distributed":
@@ -59,13 +61,6 @@ def thread_counts(executor: dict) -> dict:
                 "threads_aggregate": int(executor.get("train_threads") or auto["threads_aggregate"])}
     slots = local_workers(executor)
     return {"threads_per_task": max(1, cores // slots), "threads_aggregate": cores}
-
-
-def _set_threads(n: int) -> None:
-    import torch
-
-    if torch.get_num_threads() != n:
-        torch.set_num_threads(n)
 
 
 def _current_worker():
@@ -85,12 +80,12 @@ def _worker_address() -> str | None:
     return None if worker is None else worker.address
 
 
-def _threads(runtime: Runtime, per_scene: bool) -> int:
-    n = runtime.threads_per_task if per_scene else runtime.threads_aggregate
+def _threads(runtime: Runtime, per_item: bool) -> int:
+    n = runtime.threads_per_task if per_item else runtime.threads_aggregate
     if n > 0:
         return n
     cores = os.cpu_count() or 1
-    if not per_scene:
+    if not per_item:
         return cores
     worker = _current_worker()
     return 1 if worker is None else max(1, cores // worker.state.nthreads)
@@ -99,17 +94,16 @@ def _threads(runtime: Runtime, per_scene: bool) -> int:
 def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     """Compute one artifact unless the store already holds it. Runs in a worker; plain data in and out.
 
-    The plan (pipeline/plan.py) sends here only the tasks it found missing or corrupt, so the cheap check
+    The plan (pipeline/engine/plan.py) sends here only the tasks it found missing or corrupt, so the cheap check
     below finds nothing, unless another run on the same store wrote the artifact since (then it is used)."""
-    import pipeline.stages  # noqa: F401  (registers the stages in worker processes)
-
+    registry = load_registry(runtime.registry)  # imports the application's stages in a fresh worker
     store = Store(runtime.store_root, runtime.storage_options, cache_scope=runtime.run_id)
     start = time.perf_counter()
     record = task_record(task, store)
     worker = _worker_address()
     if worker is not None:
         record["worker"] = worker
-    where = f"stage {task.stage!r}" + (f" ({task.split} scene {task.scene})" if task.split else "")
+    where = f"stage {task.stage!r}" + (f" ({task.item})" if task.item else "")
     try:
         problems = store.check(task.stage, task.key)
         if problems == []:
@@ -122,11 +116,12 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     except Exception as err:  # an incompatible store format, an unreachable store
         detail = "".join(traceback.format_exception_only(type(err), err)).strip()
         raise TaskFailed(f"{where}: {detail}") from err
-    stage = STAGES[task.stage]
-    threads = _threads(runtime, stage.per_scene)
-    _set_threads(threads)
+    stage = registry[task.stage]
+    threads = _threads(runtime, stage.per_item)
+    if registry.thread_hook is not None:
+        registry.thread_hook(threads)
     log_dir = os.path.join(runtime.log_dir, task.stage, task.key[:16]) if runtime.log_dir else None
-    device = runtime.device if stage.per_scene or not runtime.aggregate_device else runtime.aggregate_device
+    device = runtime.device if stage.per_item or not runtime.aggregate_device else runtime.aggregate_device
     work_dir = store.work_dir(task.stage, task.key) if stage.resumable else None
     context = RunContext(device=device, num_threads=threads, log_dir=log_dir,
                          work_dir=None if work_dir is None else str(work_dir))
@@ -140,8 +135,7 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
         output = type(output)(output.arrays, output.attrs, {**stage.dimension_names(output.arrays), **output.dims})
         attrs = {"stage": task.stage, "key": task.key, "version": stage.version, "params": task.params,
                  "inputs": {name: key for name, (_, key) in task.inputs.items()}}
-        if task.split is not None:
-            attrs.update(split=task.split, scene_index=task.scene)
+        attrs.update(task.artifact_attrs)
         store.write(task.stage, task.key, output, attrs)
         if work_dir is not None:
             store.drop_work_dir(task.stage, task.key)

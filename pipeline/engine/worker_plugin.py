@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from pipeline.execute import _preload
+from pipeline.engine.execute import _preload
 
 PRELOAD_PLUGIN = "reachfcn-preload"
 
@@ -14,11 +14,11 @@ class PreloadPlugin(WorkerPlugin):
 
     name = PRELOAD_PLUGIN
 
-    def __init__(self, stage_names: tuple[str, ...]):
-        self.stage_names = tuple(stage_names)
+    def __init__(self, registry: str, stage_names: tuple[str, ...]):
+        self.registry, self.stage_names = registry, tuple(stage_names)
 
     def setup(self, worker) -> None:
-        worker.reachfcn_preload_seconds = _preload(self.stage_names)
+        worker.reachfcn_preload_seconds = _preload(self.registry, self.stage_names)
 
 
 def preload_seconds(dask_worker) -> float:

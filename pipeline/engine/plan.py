@@ -17,8 +17,8 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from pipeline.graph import Task
-from pipeline.store import Store
+from pipeline.engine.graph import Task
+from pipeline.engine.store import Store
 
 
 @dataclass
@@ -32,8 +32,7 @@ class Plan:
 
 def task_record(task: Task, store: Store) -> dict:
     """A manifest row's identity fields (status and seconds are added by whoever settles the task)."""
-    return {"stage": task.stage, "key": task.key, "path": str(store.path(task.stage, task.key)),
-            "split": task.split, "scene": task.scene, "environment": task.environment, "role": task.role}
+    return {"stage": task.stage, "key": task.key, "path": str(store.path(task.stage, task.key)), **task.labels}
 
 
 def _warn_corrupt(store: Store, task: Task, problems: list[str]) -> None:

@@ -1,0 +1,58 @@
+"""The engine on its own: a two-stage toy graph built and run with no robot code imported, in the driver or
+in its workers."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+SCRIPT = r'''
+import json, sys
+from pipeline.engine.execute import Runtime, run_tasks
+from pipeline.engine.graph import Item, build_tasks
+from pipeline.engine.store import Store
+from tests.pipeline.toy_engine_stages import TOY, domain_modules
+
+store_root, executor = sys.argv[1], sys.argv[2]
+items = [Item(address=(i,), group="odd" if i % 2 else "even", position=i, identity={"offset": float(i)},
+              labels={"item": i}, name=f"item {i}") for i in range(4)]
+tasks = build_tasks(TOY, {"scale": 2.0}, items, aggregate_labels={"item": None})
+Store(store_root).prepare()
+runtime = Runtime(store_root=store_root, device="cpu", threads_per_task=1, threads_aggregate=1, log_dir=None,
+                  registry="tests.pipeline.toy_engine_stages:TOY")
+records = run_tasks(tasks, runtime, {"name": executor, "n_workers": 2}, progress=False)
+total = Store(store_root).open("total", tasks[-1].key)
+print(json.dumps({"records": records, "sum": float(total["sum"][0]), "inputs": total.attrs["inputs_seen"],
+                  "total_worker_modules": total.attrs["worker_modules"],
+                  "item_worker_modules": sorted({m for t in tasks[:-1] for m in Store(store_root).open(t.stage, t.key).attrs["worker_modules"]}),
+                  "driver_modules": domain_modules()}))
+'''
+
+
+@pytest.mark.parametrize("executor", ["sync", "processes"])
+def test_a_toy_graph_runs_on_the_engine_without_the_application(tmp_path, executor):
+    proc = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path / "store"), executor], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["driver_modules"] == [] and out["item_worker_modules"] == [] and out["total_worker_modules"] == []
+    assert out["sum"] == sum(2.0 * k + i for i in range(4) for k in range(4))  # 4 items x (0, 2, 4, 6) + offsets
+    assert out["inputs"] == ["numbers@even/00000", "numbers@even/00002", "numbers@odd/00001", "numbers@odd/00003"]
+    records = out["records"]
+    assert [r["stage"] for r in records] == ["numbers"] * 4 + ["total"]
+    assert [r["item"] for r in records] == [0, 1, 2, 3, None] and {r["status"] for r in records} == {"computed"}
+
+
+def test_the_engine_package_imports_nothing_of_the_application():
+    """Source check: no module of pipeline/engine names the application's packages or its domain."""
+    engine = ROOT / "pipeline" / "engine"
+    for path in sorted(engine.glob("*.py")):
+        text = path.read_text()
+        for needle in ("import components", "from components", "pipeline.stages", "pipeline.layout", "import torch",
+                       "per_scene", "scene_index", "robot"):
+            assert needle not in text, f"{path.name} mentions {needle!r}"
