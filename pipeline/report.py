@@ -454,7 +454,7 @@ def tuned_table(rows: list[dict]) -> list[str]:
     """Per full model: accuracy at the operating point its validation scenes choose, beside its baselines' own."""
     lines = ["| experiment | model | noise | train scenes, epochs | threshold: full / context-free / blanked | "
              "accuracy at p = 0.5: full / context-free / blanked | at the tuned threshold: full / context-free / "
-             "blanked | tuned image gain | tuned context gain | majority acc |",
+             "blanked | tuned image gain | tuned lead over context-free | majority acc |",
              "|---|---|---|---:|---|---|---|---:|---:|---:|"]
     for r in rows:
         if _is_baseline(r) or r["experiment"].endswith("_untargeted") or _tuned(r) is None:
