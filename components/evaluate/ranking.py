@@ -11,6 +11,15 @@ def _scores(p: np.ndarray, y: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray,
     return np.asarray(p, np.float64)[mask], np.asarray(y)[mask].astype(bool)
 
 
+def _operating_points(scores: np.ndarray, labels: np.ndarray):
+    """Scores sorted high to low (labels with them), the last index of each distinct score, and the true
+    positives when predicting reachable at p >= that score: one operating point per distinct score."""
+    order = np.argsort(-scores, kind="mergesort")
+    scores, labels = scores[order], labels[order]
+    distinct = np.r_[np.flatnonzero(np.diff(scores)), len(scores) - 1]
+    return scores, labels, distinct, np.cumsum(labels)[distinct]
+
+
 def auroc(p, y, mask) -> float | None:
     """Area under the ROC curve (Mann-Whitney U with average ranks for ties); None with one class only."""
     scores, labels = _scores(p, y, mask)
@@ -33,11 +42,7 @@ def average_precision(p, y, mask) -> float | None:
     n_pos = int(labels.sum())
     if n_pos == 0:
         return None
-    order = np.argsort(-scores, kind="mergesort")
-    scores, labels = scores[order], labels[order]
-    # One operating point per distinct score.
-    distinct = np.r_[np.flatnonzero(np.diff(scores)), len(scores) - 1]
-    tp = np.cumsum(labels)[distinct]
+    scores, labels, distinct, tp = _operating_points(scores, labels)
     fp = (distinct + 1) - tp
     precision = tp / (tp + fp)
     recall = tp / n_pos
@@ -75,10 +80,8 @@ def calibrate_threshold(p, y, mask, target_safety: float = 0.95, min_predicted: 
     n_pos = int(labels.sum())
     if len(scores) == 0 or n_pos == 0:
         return SafetyCalibration(target_safety, None, None, None)
-    order = np.argsort(-scores, kind="mergesort")
-    scores, labels = scores[order], labels[order]
-    distinct = np.r_[np.flatnonzero(np.diff(scores)), len(scores) - 1]
-    tp = np.cumsum(labels)[distinct].astype(np.float64)
+    scores, labels, distinct, tp = _operating_points(scores, labels)
+    tp = tp.astype(np.float64)
     predicted = distinct + 1.0
     precision = tp / predicted
     # The worst precision among the thresholds at or above distinct score i that predict enough proposals
@@ -110,10 +113,7 @@ def accuracy_threshold(p, y, mask) -> AccuracyThreshold:
     scores, labels = _scores(p, y, mask)
     if len(scores) == 0:
         return AccuracyThreshold(None, None)
-    order = np.argsort(-scores, kind="mergesort")
-    scores, labels = scores[order], labels[order]
-    distinct = np.r_[np.flatnonzero(np.diff(scores)), len(scores) - 1]
-    tp = np.cumsum(labels)[distinct]
+    scores, labels, distinct, tp = _operating_points(scores, labels)
     fp = (distinct + 1) - tp
     n_pos = int(labels.sum())
     correct = tp + (len(scores) - n_pos - fp)  # predicted reachable and right + predicted unreachable and right

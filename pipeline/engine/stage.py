@@ -58,7 +58,6 @@ class Stage:
     # per-item stages: the item groups it runs for (None: every item), e.g. a measurement that only
     # evaluation needs runs for the items of the evaluation groups alone
     groups: tuple[str, ...] | None = None
-    module: str = ""  # the module whose import registers the stage (workers import it before their tasks)
     # gets RunContext.work_dir: a folder kept for the task's key until its artifact is written
     resumable: bool = False
     # dimension names: (fnmatch pattern of an array path, names), the first match wins
@@ -152,17 +151,12 @@ class Registry:
                 raise ValueError(f"stage {name!r}: optional inputs and groups are for per-item stages")
             self._stages[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_item,
                                        tuple((optional_inputs or {}).items()), tuple(imports),
-                                       None if groups is None else tuple(groups),
-                                       getattr(fn, "__module__", "") or "", bool(resumable),
+                                       None if groups is None else tuple(groups), bool(resumable),
                                        tuple((pattern, tuple(names)) for pattern, names in (dims or {}).items()),
                                        key_params)
             return fn
 
         return wrap
-
-    def modules(self, stage_names) -> tuple[str, ...]:
-        """The modules that register the named stages (what a fresh worker imports first)."""
-        return tuple(dict.fromkeys(self._stages[name].module for name in stage_names if self._stages[name].module))
 
     def preload(self, stage_names) -> float:
         """Import the modules the named stages declared (once per process); returns the seconds it took."""
