@@ -110,7 +110,8 @@ class ReachabilityModule(L.LightningModule):
     """
 
     def __init__(self, model_config: dict, lr: float, momentum: float, weight_decay: float, alpha: float,
-                 gamma: float, targeted: bool, channels_last: bool = False):
+                 gamma: float, targeted: bool, channels_last: bool = False, lr_schedule: str = "constant",
+                 max_epochs: int = 1):
         super().__init__()
         self.save_hyperparameters()  # written to the CSV logger's hparams.yaml
         self.model = build_model(model_config)
@@ -182,12 +183,16 @@ class ReachabilityModule(L.LightningModule):
 
     def on_train_epoch_start(self) -> None:
         self._epoch_started = time.perf_counter()
+        if self.hparams.get("lr_schedule", "constant") != "constant":
+            self._epoch_lr = float(self.trainer.optimizers[0].param_groups[0]["lr"])
 
     def on_train_epoch_end(self) -> None:
         # Validation (when present) has already run for this epoch, so its results are in _pending_val.
         entry = {"epoch": int(self.current_epoch),
                  "train_loss": self._train_loss_sum / max(self._train_scenes, 1)}
         entry.update(self._pending_val)
+        if getattr(self, "_epoch_lr", None) is not None:
+            entry["lr"] = self._epoch_lr  # the rate this epoch trained at (the schedule steps before this hook)
         self.history.append(entry)
         seconds = time.perf_counter() - getattr(self, "_epoch_started", time.perf_counter())
         log.info(epoch_line(entry, self.trainer.max_epochs if self._trainer is not None else None) + f" ({seconds:.1f} s)")
@@ -225,5 +230,10 @@ class ReachabilityModule(L.LightningModule):
 
     def configure_optimizers(self):
         hp = self.hparams
-        return torch.optim.SGD(self.model.parameters(), lr=hp.lr, momentum=hp.momentum,
-                               weight_decay=hp.weight_decay)
+        optimizer = torch.optim.SGD(self.model.parameters(), lr=hp.lr, momentum=hp.momentum,
+                                    weight_decay=hp.weight_decay)
+        if hp.get("lr_schedule", "constant") == "constant":
+            return optimizer
+        # cosine, stepped once per epoch (its state travels in the resume checkpoint)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(int(hp.max_epochs), 1))
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "epoch"}}

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 ARCHITECTURES = ("vgg16_fcn", "pixel_mlp")
+LR_SCHEDULES = ("constant", "cosine")  # cosine: lr * (1 + cos(pi * epoch / max_epochs)) / 2, per epoch
 PRECISIONS = ("32", "bf16")  # training arithmetic: fp32, or bfloat16 autocast (AMX / AVX512-BF16 CPUs, recent GPUs)
 BEST_METRICS = ("val_loss", "val_accuracy", "val_safety", "val_recall")  # the loss lowest, the others highest
 
@@ -34,6 +35,7 @@ class TrainParams:
     seed: int = 0
     num_threads: int | None = None  # torch intra-op threads during training; None leaves torch's setting
     precision: str = "32"  # "32" | "bf16": the forward and backward under bfloat16 autocast (weights, loss fp32)
+    lr_schedule: str = "constant"  # | "cosine": the rate annealed from lr towards 0 over max_epochs
 
     def __post_init__(self):
         if not self.width > 0:
@@ -95,6 +97,10 @@ def _coerce(key: str, value):
             value = str(value)  # `train.precision=32` on the command line is an int
         if value not in PRECISIONS:
             raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {value!r}")
+        return str(value)
+    if key == "lr_schedule":
+        if value not in LR_SCHEDULES:
+            raise ValueError(f"train.lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {value!r}")
         return str(value)
     if key == "arch":
         if value not in ARCHITECTURES:

@@ -214,7 +214,9 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         torch.manual_seed(params.seed)  # fixes the weight initialisation
         module = ReachabilityModule(model_config, lr=params.lr, momentum=params.momentum,
                                     weight_decay=params.weight_decay, alpha=params.alpha, gamma=params.gamma,
-                                    targeted=params.targeted, channels_last=parse_device(device)[0] == "cpu")
+                                    targeted=params.targeted, channels_last=parse_device(device)[0] == "cpu",
+                                    **({"lr_schedule": params.lr_schedule, "max_epochs": params.max_epochs}
+                                       if params.lr_schedule != "constant" else {}))
         module.keep_best = best_metric if keep_best else None
         module.patience = patience
         data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val)

@@ -1,4 +1,5 @@
 import csv
+import math
 import json
 
 import numpy as np
@@ -297,3 +298,16 @@ def test_bf16_precision_trains_deterministically_close_to_fp32(scenes, val_scene
     with pytest.raises(ValueError, match="train.precision must be one of 32, bf16"):
         TrainParams.from_dict({"precision": "fp16"})
     assert TrainParams.from_dict({"precision": 32}).precision == "32"  # the command line's int
+
+
+def test_cosine_schedule_anneals_per_epoch_and_the_default_stays_constant(scenes, tmp_path):
+    constant = train_fcn(*scenes, small_params(max_epochs=4), tmp_path / "constant")
+    cosine = train_fcn(*scenes, small_params(max_epochs=4, lr_schedule="cosine"), tmp_path / "cosine")
+    expected = [0.01 * (1 + math.cos(math.pi * e / 4)) / 2 for e in range(4)]
+    assert [h["lr"] for h in cosine.history] == pytest.approx(expected, rel=1e-9)
+    assert all("lr" not in h for h in constant.history)  # the default's history (and artifact) unchanged
+    # epoch 0 trains at the same rate, so from the same seed it is the same epoch; later epochs are not
+    assert cosine.history[0]["train_loss"] == constant.history[0]["train_loss"]
+    assert cosine.history[-1]["train_loss"] != constant.history[-1]["train_loss"]
+    with pytest.raises(ValueError, match="train.lr_schedule must be one of constant, cosine, got 'step'"):
+        TrainParams.from_dict({"lr_schedule": "step"})
