@@ -56,7 +56,7 @@ class FastParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "FastParams":
-        params = params_from_dict(cls, values, "collision=fast params")
+        params = params_from_dict(cls, values, "collision")
         if (min(params.protrusion, params.sphere_spacing, params.sdf_spacing, params.sample_edge) <= 0 or params.margin < 0
                 or params.chunk < 1 or params.pair_table_step < 0):
             raise ValueError(f"collision=fast params must be positive: {params}")

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from components.params import params_from_dict
 
 COLLIDE_WITH = ("object", "scene")
 
@@ -50,7 +52,7 @@ class GraspParams:
     # Open-hand collision filter: probe segments through the hand boxes at about this spacing, tested
     # against the grasped object only ("object") or every mesh of the scene, table included ("scene").
     collision_spacing: float = 0.02
-    collide_with: str = "object"
+    collide_with: str = field(default="object", metadata={"choices": COLLIDE_WITH})
     # Score = 1 - weighted mean of three penalties in [0, 1]: friction (the larger contact angle over
     # atan(mu)), centring (the contacts' midpoint's distance from the TCP over opening / 2) and depth (|sigma| over
     # the largest |sigma|).
@@ -112,65 +114,10 @@ class GraspParams:
     @classmethod
     def from_dict(cls, d: Mapping | None) -> "GraspParams":
         """Build from a config mapping (a Hydra subtree); unknown keys and bad values raise ValueError."""
-        d = dict(d or {})
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(d) - set(known))
-        if unknown:
-            raise ValueError(f"grasps: unknown key(s) {unknown}; known keys are {sorted(known)}")
-        kwargs = {}
-        for name, value in d.items():
-            try:
-                kwargs[name] = _coerce(name, value)
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"grasps.{name}: bad value {value!r} ({err})") from None
-        return cls(**kwargs)
+        return params_from_dict(cls, d, "grasps", ignore=())
 
     def to_dict(self) -> dict:
         out = asdict(self)
         out["sigmas"] = list(self.sigmas)
         return out
 
-
-_INT_KEYS = ("n_theta",)
-_BOOL_KEYS = ("full_turn",)
-_STR_KEYS = ("collide_with",)
-
-
-def _coerce(name: str, value):
-    """Config values (possibly omegaconf containers) -> the dataclass field's type, strictly."""
-    if name == "sigmas":
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-            raise TypeError("expected a list of offsets in metres")
-        return tuple(_as_float(v) for v in value)
-    if name == "max_proposals":
-        return None if value is None else _as_int(value)
-    if name in _INT_KEYS:
-        return _as_int(value)
-    if name in _BOOL_KEYS:
-        if not isinstance(value, (bool, np.bool_)):
-            raise TypeError("expected true or false")
-        return bool(value)
-    if name in _STR_KEYS:
-        if not isinstance(value, str):
-            raise TypeError("expected a string")
-        return value
-    return _as_float(value)
-
-
-def _as_float(value) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError("expected a number")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ValueError("expected a finite number")
-    return out
-
-
-def _as_int(value) -> int:
-    if isinstance(value, (bool, np.bool_)):
-        raise TypeError("expected an integer")
-    if isinstance(value, (float, np.floating)) and float(value).is_integer():
-        return int(value)
-    if not isinstance(value, (int, np.integer)):
-        raise TypeError("expected an integer")
-    return int(value)

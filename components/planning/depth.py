@@ -38,7 +38,7 @@ class DepthSnapParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "DepthSnapParams":
-        params = params_from_dict(cls, values, "depth_snap params")
+        params = params_from_dict(cls, values, "planner")
         if min(params.max_joint_step, params.voxel, params.chunk_waypoints) <= 0 or params.thickness < 0 or params.pad < 0:
             raise ValueError(f"depth_snap params must be positive: {params}")
         return params

@@ -31,7 +31,7 @@ class SnapParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "SnapParams":
-        params = params_from_dict(cls, values, "snap params", ignore=())
+        params = params_from_dict(cls, values, "planner", ignore=())
         if not params.max_joint_step > 0 or params.chunk_waypoints < 1:
             raise ValueError(f"snap params: max_joint_step must be > 0 and chunk_waypoints >= 1, got {params}")
         if not 0 <= params.continuous_sphere_depth <= params.continuous_max_depth:

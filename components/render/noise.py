@@ -16,34 +16,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy import ndimage
 
-
-def _coerce(cls, name: str, value):
-    """Coerce a config value to the type of the field's default; ValueError names noise.<name>."""
-    default = next(f.default for f in fields(cls) if f.name == name)
-    if isinstance(default, bool):
-        if not isinstance(value, (bool, np.bool_)):
-            raise ValueError(f"noise.{name}: must be true or false, got {value!r}")
-        return bool(value)
-    if isinstance(default, int):
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer, float)) or (
-                isinstance(value, float) and not value.is_integer()):
-            raise ValueError(f"noise.{name}: must be an integer, got {value!r}")
-        return int(value)
-    if isinstance(default, float):
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise ValueError(f"noise.{name}: must be a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f"noise.{name}: must be finite, got {value!r}")
-        return value
-    if not isinstance(value, str):
-        raise ValueError(f"noise.{name}: must be a string, got {value!r}")
-    return value
+from components.params import params_from_dict
 
 
 class _Params:
@@ -54,14 +32,9 @@ class _Params:
     @classmethod
     def from_dict(cls, d: Mapping | None):
         d = dict(d or {})
-        known = {f.name for f in fields(cls)}
-        for key in sorted(d):
-            if key not in known:
-                raise ValueError(f"noise.{key}: unknown key for noise={cls.name!r}; known keys are {sorted(known)}")
-        kwargs = {k: _coerce(cls, k, v) for k, v in d.items()}
-        if kwargs.get("name", cls.name) != cls.name:
-            raise ValueError(f"noise.name: {kwargs['name']!r} does not name {cls.__name__} ({cls.name!r})")
-        return cls(**kwargs)
+        if d.get("name", cls.name) != cls.name:
+            raise ValueError(f"noise.name: {d['name']!r} does not name {cls.__name__} ({cls.name!r})")
+        return params_from_dict(cls, d, "noise")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -45,7 +45,7 @@ class IKParams:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> "IKParams":
-        params = params_from_dict(cls, values, "ik params", ignore=())
+        params = params_from_dict(cls, values, "ik", ignore=())
         params.validate()
         return params
 

@@ -141,7 +141,7 @@ def test_train_params_from_dict():
         TrainParams.from_dict({"learning_rate": 0.1})
     with pytest.raises(ValueError, match="max_epochs must be an integer"):
         TrainParams.from_dict({"max_epochs": 2.5})
-    with pytest.raises(ValueError, match="targeted must be a bool"):
+    with pytest.raises(ValueError, match="loss.targeted must be true or false"):
         TrainParams.from_dict({"targeted": "yes"})
     with pytest.raises(ValueError, match="batch_size"):
         TrainParams(batch_size=0)

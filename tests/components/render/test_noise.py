@@ -1,5 +1,7 @@
 import math
 
+import re
+
 import numpy as np
 import pytest
 import yaml
@@ -42,8 +44,8 @@ def test_none_resolves_to_null_and_returns_the_clean_image():
 
 
 @pytest.mark.parametrize("cfg, where", [
-    ({"name": "kinect", "foo": 1}, "noise.foo"),
-    ({"name": "dexnet", "gamma_shap": 1}, "noise.gamma_shap"),
+    ({"name": "kinect", "foo": 1}, "noise: unknown keys ['foo']"),
+    ({"name": "dexnet", "gamma_shap": 1}, "noise: unknown keys ['gamma_shap']"),
     ({"name": "none", "gp_rate": 0.5}, "noise.gp_rate"),
     ({"name": "kinect", "window_px": 8}, "noise.window_px"),
     ({"name": "kinect", "window_px": 9.5}, "noise.window_px"),
@@ -54,7 +56,7 @@ def test_none_resolves_to_null_and_returns_the_clean_image():
     ({"name": "gauss"}, "noise.name"),
 ])
 def test_bad_keys_and_values_name_the_key(cfg, where):
-    with pytest.raises(ValueError, match=where.replace(".", r"\.")):
+    with pytest.raises(ValueError, match=re.escape(where)):
         N.apply_noise(_step_scene(), cfg, 0)
 
 
