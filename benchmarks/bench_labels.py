@@ -30,7 +30,7 @@ SEED_GRASPS_PER_S = 3963 / 189.4
 def standard_scene(width: int, height: int, seed: int, target: int):
     """(geometry, camera, proposals, cfg) of the standard scene: train scene `seed` of the default config."""
     from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
+    from pipeline.schema import plain_config  # registers the config schema
 
     from components.corpus import Corpus
     from components.grasps import GraspParams, propose_grasps
@@ -40,7 +40,7 @@ def standard_scene(width: int, height: int, seed: int, target: int):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"camera.width={width}", f"camera.height={height}",
                                                        "store.root=/tmp/unused"])
-    cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg = plain_config(cfg)
     corpus = Corpus.from_config(cfg["corpus"])
     geometry = sample_scene(cfg["environment"], corpus, 3, "train", scene_seed(cfg["seed"], "train", seed))
     camera = camera_from_config(cfg["camera"])

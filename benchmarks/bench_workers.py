@@ -51,7 +51,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
+
+    from pipeline.schema import plain_config  # registers the config schema
 
     import pipeline.stages  # noqa: F401
     from pipeline.engine.execute import Runtime, build_graph, open_cluster, run_on_client
@@ -61,7 +62,7 @@ def main() -> None:
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"scene.n_train={args.scenes}", "scene.n_test=1", "++scene.n_val=0",
                                                        "store.root=/tmp/unused", *args.overrides])
-    config = OmegaConf.to_container(cfg, resolve=True)
+    config = plain_config(cfg)
     tasks = [t for t in build_tasks(config) if t.stage in LABEL_STAGES and t.labels["split"] == "train"]
     n_scenes = sum(1 for t in tasks if t.stage == "scene")
     results = []

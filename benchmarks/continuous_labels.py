@@ -24,7 +24,7 @@ EXPERIMENTS = {"standard": [], "box": ["+experiment=box_mugs"], "cluttered": ["+
 
 def scene(name: str, seed: int, target: int):
     from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
+    from pipeline.schema import plain_config  # registers the config schema
 
     from components.corpus import Corpus
     from components.grasps import GraspParams, propose_grasps
@@ -34,7 +34,7 @@ def scene(name: str, seed: int, target: int):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[*EXPERIMENTS[name], "camera.width=640", "camera.height=480",
                                                        "store.root=/tmp/unused"])
-    cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg = plain_config(cfg)
     corpus = Corpus.from_config(cfg["corpus"])
     geometry = sample_scene(cfg["environment"], corpus, cfg["scene"]["n_objects"], "train",
                             scene_seed(cfg["seed"], "train", seed))

@@ -37,7 +37,7 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
+    from pipeline.schema import plain_config  # registers the config schema
 
     from components.collision.fast import FastCollisionChecker, FastParams
     from components.corpus import Corpus
@@ -53,7 +53,7 @@ def main() -> None:
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"corpus={args.corpus}", f"camera.width={args.width}",
                                                        f"camera.height={args.height}", "store.root=/tmp/unused"])
-    cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg = plain_config(cfg)
     corpus = Corpus.from_config(cfg["corpus"])
     for index in range(args.scene, args.scene + 50):
         geometry = sample_scene(cfg["environment"], corpus, 3, "train", scene_seed(cfg["seed"], "train", index))

@@ -1,6 +1,7 @@
 # reachfcn: one run = the DAG scene -> grasps -> ik -> prune -> plan_check -> render -> encode -> train -> evaluate.
 # Groups below pick one option per axis; `+experiment=<name>` adds an experiment's deltas on top.
 defaults:
+  - reachfcn_schema  # the typed schema (pipeline/schema.py): every value checked where the config is composed
   - _self_
   - corpus: mugs_bowls
   - environment: tabletop

@@ -11,10 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from pipeline.engine.execute import ExecutorError, Runtime, TaskFailed, run_tasks, stage_summary, thread_counts
 from pipeline.layout import build_tasks
+from pipeline.schema import plain_config
 from pipeline.engine.store import Store, StoreError
 from pipeline.sweep import ROW_STATUS
 from pipeline.validate import ConfigError, validate_config, validate_robot
@@ -144,7 +145,7 @@ def main(cfg: DictConfig) -> None:
     started = time.perf_counter()
     try:
         # Plain data before anything reaches a task: resolvers such as ${hydra:...} do not work in workers.
-        config = OmegaConf.to_container(cfg, resolve=True)
+        config = plain_config(cfg, resolve=True)
         if in_sweep and config.get("sweep_rows") == "shared":
             from pipeline.shared_rows import defer
 
@@ -175,9 +176,9 @@ def main(cfg: DictConfig) -> None:
 
 def _plain(cfg: DictConfig):
     try:
-        return OmegaConf.to_container(cfg, resolve=True)
+        return plain_config(cfg, resolve=True)
     except Exception:  # an unresolvable interpolation may be the row's very error
-        return OmegaConf.to_container(cfg, resolve=False)
+        return plain_config(cfg, resolve=False)
 
 
 def write_row_status(run_dir: Path, num: int, overrides: list[str], status: str, seconds: float, **fields) -> None:

@@ -1,3 +1,6 @@
+defaults:
+  - /schema/collision@_here_: fast  # its typed schema (pipeline/schema.py)
+  - _self_
 name: fast  # spheres (fitted to the links' hulls) vs a distance field of the scene, FCL behind it: labels equal exact's
 protrusion: 0.02  # metres a link's spheres may reach outside its collision hull (at most)
 protrusion_fraction: 0.3  # ... and at most this share of the link's smallest extent (thin fingers)

@@ -1,4 +1,7 @@
 # An open box on the table (open on top and on the front, the -x side facing the robot): docs/worlds.md.
+defaults:
+  - /schema/environment@_here_: box  # its typed schema (pipeline/schema.py)
+  - _self_
 name: box
 table:
   x_range: [0.25, 1.05]

@@ -1,3 +1,6 @@
+defaults:
+  - /schema/environment@_here_: tabletop  # its typed schema (pipeline/schema.py)
+  - _self_
 name: tabletop
 table:
   x_range: [0.25, 1.05]

@@ -1,6 +1,9 @@
 # A table whose height, distance and yaw change per scene, distractors between the robot and the
 # targets: docs/worlds.md, components/world/varied.py. Table frame: origin at the middle of the top's
 # near edge, x' away from the robot.
+defaults:
+  - /schema/environment@_here_: varied_tabletop  # its typed schema (pipeline/schema.py)
+  - _self_
 name: varied_tabletop
 table:
   depth: 0.8  # along x'

@@ -1,4 +1,7 @@
 # Dex-Net 2.0 / gqcnn training noise; see docs/noise.md.
+defaults:
+  - /schema/noise@_here_: dexnet  # its typed schema (pipeline/schema.py)
+  - _self_
 name: dexnet
 gamma_shape: 1000.0  # per image: depth *= alpha, alpha ~ Gamma(k = 1000, theta = 1/1000)
 gamma_scale: 0.001

@@ -1,4 +1,7 @@
 # Structured-light (Kinect) noise after Handa et al. 2014 (simkinect); see docs/noise.md.
+defaults:
+  - /schema/noise@_here_: kinect  # its typed schema (pipeline/schema.py)
+  - _self_
 name: kinect
 shift_std_px: 0.5            # pixel shifts ~ N(0, 0.5 px) per axis, bilinear resampling
 focal_px: 480.0              # disparity focal length at reference_width_px

@@ -4,6 +4,7 @@ thread count set for the kind of stage it is (the registry's thread hook); plain
 Runtime) and out (a record)."""
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
@@ -11,6 +12,7 @@ import traceback
 from dataclasses import dataclass, field
 
 from pipeline.engine.graph import Task
+from pipeline.engine.keys import canonical_json
 from pipeline.engine.plan import task_record
 from pipeline.engine.stage import RunContext, load_registry
 from pipeline.engine.store import CorruptArtifact, Store
@@ -133,7 +135,9 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
             output = type(output)(output.arrays, {k: v for k, v in output.attrs.items() if k not in timings})
             record["timings"] = timings
         output = type(output)(output.arrays, output.attrs, {**stage.dimension_names(output.arrays), **output.dims})
-        attrs = {"stage": task.stage, "key": task.key, "version": stage.version, "params": task.params,
+        # params in the key's canonical (sorted) order: the bytes do not depend on how the config was composed
+        attrs = {"stage": task.stage, "key": task.key, "version": stage.version,
+                 "params": json.loads(canonical_json(task.params)),
                  "inputs": {name: key for name, (_, key) in task.inputs.items()}}
         attrs.update(task.artifact_attrs)
         store.write(task.stage, task.key, output, attrs)

@@ -101,7 +101,6 @@ def test_corrupt_corpus_mesh_is_named_and_nothing_is_written(tmp_path):
 
 INVALID = [
     (["executor.n_workers=0"], "executor.n_workers=0: must be a positive integer"),
-    (["store.verify=maybe"], "store.verify='maybe': must be true or false"),
     (["store.clean_tmp_after_s=-1"], "store.clean_tmp_after_s=-1"),
     (["executor=distributed", "executor.address=localhost:8786"], "executor.address='localhost:8786'"),
     (["executor=distributed", "executor.train_resources={GPU:0}"], "executor.train_resources={'GPU': 0}"),
@@ -132,7 +131,38 @@ def test_invalid_values_are_named_before_any_task(tmp_path, overrides, message):
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("overrides, message", [INVALID[3], INVALID[7]])
+# Values of the wrong kind and unknown keys: the typed schema (pipeline/schema.py) refuses them where Hydra
+# composes the config, before the run is even prepared.
+WRONG_KIND = [
+    ("store.verify=maybe", "full_key: store.verify", "is not a valid bool"),
+    ("grasps.n_theta=abc", "full_key: grasps.n_theta", "Integer"),
+    ("environment.table.top_z=high", "full_key: environment.table.top_z", "Union[int, float]"),
+    ("noise=kinect noise.window_px=9.5", "full_key: noise.window_px", "Integer"),
+    ("grasps.openning=0.1", "full_key: grasps.openning", "Key 'openning' not in 'GraspsSchema'"),
+]
+
+
+@pytest.mark.parametrize("override, key, kind", WRONG_KIND)
+def test_wrong_kinds_and_unknown_keys_are_refused_where_the_config_is_composed(override, key, kind):
+    from hydra.errors import ConfigCompositionException
+
+    from tests.conftest import compose_config
+
+    with pytest.raises(ConfigCompositionException) as caught:
+        compose_config([*TINY, *override.split()])
+    text = f"{caught.value} {caught.value.__cause__}"
+    assert key in text and kind in text, text
+
+
+def test_a_wrong_kind_exits_non_zero_from_the_cli(tmp_path):
+    untouched_store(tmp_path)
+    proc = pipeline(tmp_path / "run", tmp_path / "store", "store.verify=maybe")
+    assert proc.returncode != 0 and "full_key: store.verify" in proc.stderr, proc.stderr
+    assert sorted(p.name for p in (tmp_path / "store").iterdir()) == ["keep.txt"]
+    assert not (tmp_path / "run" / "manifest.json").exists()
+
+
+@pytest.mark.parametrize("overrides, message", [INVALID[2], INVALID[6]])
 def test_invalid_values_exit_non_zero_from_the_cli(tmp_path, overrides, message):
     untouched_store(tmp_path)
     root = [o for o in overrides if o.startswith("store.root=")]

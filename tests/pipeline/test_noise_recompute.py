@@ -48,6 +48,7 @@ def test_noisy_render_records_its_model_and_changes_depth_only(runs, name):
     renders, encodes = cc.by_scene(runs[name], "render"), cc.by_scene(runs[name], "encode")
     clean_encodes = cc.by_scene(runs["clean"], "encode")
     expected = yaml.safe_load((CONF / "noise" / f"{name}.yaml").read_text())
+    expected.pop("defaults", None)  # the option's schema (pipeline/schema.py), not a noise setting
     for where, render in renders.items():
         assert render.attrs["noise"] == expected
         assert render.attrs["params"]["noise"] == expected

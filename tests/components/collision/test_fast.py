@@ -111,12 +111,9 @@ def test_fast_labels_equal_exact(model, scene):
     else:
         from components.corpus import Corpus
         from components.world import sample_scene, scene_seed
-        from hydra import compose, initialize_config_dir
-        from omegaconf import OmegaConf
+        from pipeline.schema import compose_config
 
-        root = Path(__file__).parents[3]
-        with initialize_config_dir(config_dir=str(root / "conf"), version_base="1.3"):
-            cfg = OmegaConf.to_container(compose(config_name="config", overrides=["store.root=/tmp/unused"]), resolve=True)
+        cfg = compose_config(["store.root=/tmp/unused"])
         geometry = sample_scene(cfg["environment"], Corpus.from_config(cfg["corpus"]), 3, "train", scene_seed(0, "train", 1))
         meshes = [geometry.obstacle_mesh()] + geometry.object_meshes_world()
         # grasp-like poses: straight down onto the objects' tops, random yaw, some sunk into them

@@ -22,7 +22,9 @@ def _step_scene() -> np.ndarray:
 
 
 def _config(name: str) -> dict:
-    return yaml.safe_load((CONF / "noise" / f"{name}.yaml").read_text())
+    cfg = yaml.safe_load((CONF / "noise" / f"{name}.yaml").read_text())
+    cfg.pop("defaults", None)  # the option's schema (pipeline/schema.py), not a noise setting
+    return cfg
 
 
 # ---------------------------------------------------------------- params

@@ -16,7 +16,8 @@ from components.world.placement import Rect
 from components.world.tabletop import sample_scene, scene_seed
 
 ROOT = Path(__file__).resolve().parents[3]
-ENV = OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "environment" / "varied_tabletop.yaml"))
+ENV = {k: v for k, v in OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "environment" / "varied_tabletop.yaml")).items()
+       if k != "defaults"}  # the option's schema (pipeline/schema.py) is no environment setting
 CORPUS_CFG = {"name": "mugs_bowls", "classes": ["mug", "bowl"], "instances_per_class": 50, "test_fraction": 0.2,
               "seed": 0}
 SEEDS = [scene_seed(0, "train", i) for i in range(4)]
@@ -149,6 +150,7 @@ def test_reference_is_the_nominal_table(scenes):
 
 def test_tabletop_reference_falls_back_to_its_obstacle(corpus):
     env = OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "environment" / "tabletop.yaml"))
+    env.pop("defaults", None)
     scene = sample_scene(env, corpus, 2, "train", SEEDS[0])
     assert scene.reference_obstacle_vertices is None and scene.reference_obstacle_faces is None
     np.testing.assert_array_equal(scene.reference_obstacle_mesh().vertices, scene.obstacle_mesh().vertices)
