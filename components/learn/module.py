@@ -5,6 +5,7 @@ import logging
 import math
 import os
 import time
+import uuid
 
 import lightning as L
 import numpy as np
@@ -206,7 +207,11 @@ class ReachabilityModule(L.LightningModule):
             log.info(f"early stop: no better {self.keep_best} in the {self.patience} epochs after epoch "
                      f"{self.best_epoch + 1}")
         if self.resume_file is not None:  # write elsewhere, then rename: a kill never leaves half a file
-            tmp = f"{self.resume_file}.tmp"
+            # A name of this process's own, and the folder made again: two runs training the same key on one
+            # store share the folder, and the first to finish removes it (the last checkpoint wins; either
+            # resumes from it).
+            os.makedirs(os.path.dirname(self.resume_file) or ".", exist_ok=True)
+            tmp = f"{self.resume_file}.{os.getpid()}-{uuid.uuid4().hex}.tmp"
             self.trainer.save_checkpoint(tmp)
             os.replace(tmp, self.resume_file)
 

@@ -249,7 +249,7 @@ def test_a_resumed_fit_gives_the_weights_of_one_never_stopped(scenes, val_scenes
     resume.mkdir()
     # a run stopped after its second epoch leaves its checkpoint; the next run with the same inputs goes on
     train_fcn(*scenes, small_params(max_epochs=2), tmp_path / "stopped", val=val_scenes, resume_dir=resume)
-    assert (resume / "last.ckpt").is_file() and not (resume / "last.ckpt.tmp").exists()
+    assert (resume / "last.ckpt").is_file() and not list(resume.glob("*.tmp"))
     resumed = train_fcn(*scenes, small_params(max_epochs=3), tmp_path / "resumed", val=val_scenes, resume_dir=resume)
     assert state_dict_to_bytes(resumed.state_dict) == state_dict_to_bytes(straight.state_dict)
     assert resumed.history == straight.history and [h["epoch"] for h in resumed.history] == [0, 1, 2]
