@@ -69,6 +69,19 @@ def _open(path: str):
     return zarr.open_group(path, mode="r")
 
 
+def training_settings(config: dict) -> str:
+    """The training settings a row differs by from the project's defaults (focal alpha 0.25, a constant
+    rate), as a short label; rows pair with baselines of the same settings only ("" for the defaults)."""
+    parts = []
+    alpha = (config.get("loss") or {}).get("alpha", 0.25)
+    if alpha != 0.25:
+        parts.append(f"loss.alpha={alpha}")
+    schedule = (config.get("train") or {}).get("lr_schedule", "constant")
+    if schedule != "constant":
+        parts.append(f"lr {schedule}")
+    return ", ".join(parts)
+
+
 def summarise(manifest_path: Path) -> dict | None:
     manifest = json.loads(manifest_path.read_text())
     config = manifest.get("config") or {}
@@ -109,6 +122,7 @@ def summarise(manifest_path: Path) -> dict | None:
         "image": f"{camera.get('width')}x{camera.get('height')}", "width": (config.get("model") or {}).get("width"),
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
         "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
+        "training": training_settings(config),
         "label_noise": float(np.mean(label_noise)) if label_noise else None,
         "seconds": manifest.get("seconds"), "tasks": tasks,
         "blocking": blocking_metrics(tasks),
@@ -210,7 +224,13 @@ def replicates_of(row: dict, rows: list[dict]) -> list[dict]:
     return [r for r in rows if r is not row and r.get("replicate", 0) != row.get("replicate", 0)
             and r.get("base", r["experiment"]) == row.get("base", row["experiment"]) and r["noise"] == row["noise"]
             and r.get("variant") == row.get("variant") and r.get("network") == row.get("network")
-            and r.get("scenes") == row.get("scenes") and r.get("epochs") == row.get("epochs")]
+            and r.get("scenes") == row.get("scenes") and r.get("epochs") == row.get("epochs")
+            and _same_training(r, row)]
+
+
+def _same_training(a: dict, b: dict) -> bool:
+    """Trained alike: the same network width and the same non-default training settings."""
+    return a.get("width") == b.get("width") and a.get("training", "") == b.get("training", "")
 
 
 def _model_name(row: dict) -> str:
@@ -219,6 +239,7 @@ def _model_name(row: dict) -> str:
         name = f"{VARIANT_NAMES.get(row.get('network', 'fcn'), row.get('network'))}, depth blanked"
     else:
         name = VARIANT_NAMES.get(variant, variant)
+    name += f" ({row['training']})" if row.get("training") else ""
     return name + (f" (replicate {row['replicate']})" if row.get("replicate") else "")
 
 
@@ -233,7 +254,7 @@ def find_variant(rows: list[dict], row: dict, variant: str) -> dict | None:
     return next((r for r in rows if r.get("base", r["experiment"]) == row.get("base", row["experiment"])
                  and r["noise"] == row["noise"] and r.get("variant") == variant
                  and r.get("scenes") == row.get("scenes") and r.get("epochs") == row.get("epochs")
-                 and r.get("replicate", 0) == row.get("replicate", 0)
+                 and r.get("replicate", 0) == row.get("replicate", 0) and _same_training(r, row)
                  and (variant != "blind" or r.get("network", "fcn") == row.get("network", row.get("variant")))),
                 None)
 

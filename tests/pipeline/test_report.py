@@ -147,3 +147,20 @@ def test_learning_curve_lists_each_size_at_p_half_and_at_the_tuned_threshold(tmp
     text = "\n".join(learning_curve_section([large, small], tmp_path / "results.md", tmp_path / "img"))
     assert "| varied_tabletop | none | VGG16-FCN + pixel path | 70.0 / n/a | 80.0 / n/a |" in text
     assert "| varied_tabletop | none | VGG16-FCN + pixel path | 72.0 / 90.0 | 81.8 / 89.4 |" in text
+
+
+def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
+    from pipeline.report import _model_name, find_variant, training_settings
+
+    assert training_settings({"loss": {"alpha": 0.25}, "train": {}}) == ""
+    assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "cosine"}}) == \
+        "loss.alpha=0.5, lr cosine"
+    default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
+    alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
+    wide_blind = {**_variant_row("blind", 0.87, 0.8), "training": "", "width": 0.5}
+    full = {**_variant_row("fcn_pixel", 0.89, 0.85), "training": "loss.alpha=0.5"}
+    rows = [default_blind, alpha_blind, wide_blind, full]
+    assert find_variant(rows, full, "blind") is alpha_blind
+    assert find_variant(rows, {**full, "training": "", "width": 0.5}, "blind") is wide_blind
+    assert find_variant(rows, {**full, "training": "lr cosine"}, "blind") is None
+    assert "(loss.alpha=0.5)" in _model_name(full)
