@@ -29,18 +29,15 @@ SEED_GRASPS_PER_S = 3963 / 189.4
 
 def standard_scene(width: int, height: int, seed: int, target: int):
     """(geometry, camera, proposals, cfg) of the standard scene: train scene `seed` of the default config."""
-    from hydra import compose, initialize_config_dir
-    from pipeline.schema import plain_config  # registers the config schema
+    from pipeline.schema import compose_config
 
     from components.corpus import Corpus
     from components.grasps import GraspParams, propose_grasps
     from components.world import sample_scene, scene_seed
     from pipeline.stages import camera_from_config
 
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"camera.width={width}", f"camera.height={height}",
-                                                       "store.root=/tmp/unused"])
-    cfg = plain_config(cfg)
+    cfg = compose_config([f"camera.width={width}", f"camera.height={height}",
+                          "store.root=/tmp/unused"])
     corpus = Corpus.from_config(cfg["corpus"])
     geometry = sample_scene(cfg["environment"], corpus, 3, "train", scene_seed(cfg["seed"], "train", seed))
     camera = camera_from_config(cfg["camera"])

@@ -50,19 +50,15 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*", help="hydra overrides, e.g. camera.width=320 camera.height=240")
     args = parser.parse_args()
 
-    from hydra import compose, initialize_config_dir
-
-    from pipeline.schema import plain_config  # registers the config schema
+    from pipeline.schema import compose_config
 
     import pipeline.stages  # noqa: F401
     from pipeline.engine.execute import Runtime, build_graph, open_cluster, run_on_client
     from pipeline.layout import build_tasks
     from pipeline.engine.store import Store
 
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"scene.n_train={args.scenes}", "scene.n_test=1", "++scene.n_val=0",
-                                                       "store.root=/tmp/unused", *args.overrides])
-    config = plain_config(cfg)
+    config = compose_config([f"scene.n_train={args.scenes}", "scene.n_test=1", "++scene.n_val=0",
+                             "store.root=/tmp/unused", *args.overrides])
     tasks = [t for t in build_tasks(config) if t.stage in LABEL_STAGES and t.labels["split"] == "train"]
     n_scenes = sum(1 for t in tasks if t.stage == "scene")
     results = []

@@ -23,18 +23,15 @@ EXPERIMENTS = {"standard": [], "box": ["+experiment=box_mugs"], "cluttered": ["+
 
 
 def scene(name: str, seed: int, target: int):
-    from hydra import compose, initialize_config_dir
-    from pipeline.schema import plain_config  # registers the config schema
+    from pipeline.schema import compose_config
 
     from components.corpus import Corpus
     from components.grasps import GraspParams, propose_grasps
     from components.world import sample_scene, scene_seed
     from pipeline.stages import camera_from_config
 
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[*EXPERIMENTS[name], "camera.width=640", "camera.height=480",
-                                                       "store.root=/tmp/unused"])
-    cfg = plain_config(cfg)
+    cfg = compose_config([*EXPERIMENTS[name], "camera.width=640", "camera.height=480",
+                          "store.root=/tmp/unused"])
     corpus = Corpus.from_config(cfg["corpus"])
     geometry = sample_scene(cfg["environment"], corpus, cfg["scene"]["n_objects"], "train",
                             scene_seed(cfg["seed"], "train", seed))

@@ -36,8 +36,7 @@ def main() -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from hydra import compose, initialize_config_dir
-    from pipeline.schema import plain_config  # registers the config schema
+    from pipeline.schema import compose_config
 
     from components.collision.fast import FastCollisionChecker, FastParams
     from components.corpus import Corpus
@@ -50,10 +49,8 @@ def main() -> None:
     from components.world import sample_scene, scene_seed
     from pipeline.stages import camera_from_config
 
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"corpus={args.corpus}", f"camera.width={args.width}",
-                                                       f"camera.height={args.height}", "store.root=/tmp/unused"])
-    cfg = plain_config(cfg)
+    cfg = compose_config([f"corpus={args.corpus}", f"camera.width={args.width}",
+                          f"camera.height={args.height}", "store.root=/tmp/unused"])
     corpus = Corpus.from_config(cfg["corpus"])
     for index in range(args.scene, args.scene + 50):
         geometry = sample_scene(cfg["environment"], corpus, 3, "train", scene_seed(cfg["seed"], "train", index))

@@ -48,7 +48,7 @@ def read_value(hint, value, where: str, choices: tuple[str, ...] | None = None):
         except ValueError:
             raise ValueError(f"{where} must be null or {_kind(rest[0], choices)}, got {value!r}") from None
     if origin is tuple:
-        if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)) and not hasattr(value, "__iter__"):
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
             raise ValueError(f"{where} must be a list of {_kind(args[0], None, plural=True)}, got {value!r}")
         item = args[0]
         return tuple(read_value(item, v, f"{where}[{i}]") for i, v in enumerate(value))

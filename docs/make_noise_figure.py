@@ -17,15 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def smoke_scene():
-    from hydra import compose, initialize_config_dir
-    from pipeline.schema import plain_config  # registers the config schema
+    from pipeline.schema import compose_config
 
     from components.corpus import Corpus
     from components.world import sample_scene, scene_seed
 
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=["+experiment=smoke", "store.root=/tmp/unused"])
-    cfg = plain_config(cfg)
+    cfg = compose_config(["+experiment=smoke", "store.root=/tmp/unused"])
     corpus = Corpus.from_config(cfg["corpus"])
     geometry = sample_scene(cfg["environment"], corpus, cfg["scene"]["n_objects"], "train",
                             scene_seed(cfg["seed"], "train", 0))

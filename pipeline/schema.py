@@ -42,9 +42,9 @@ def _omega_type(hint):
     if origin in (typing.Union, types.UnionType):
         rest = [a for a in args if a is not type(None)]
         inner = _omega_type(rest[0]) if len(rest) == 1 else Any
-        if inner is Number or inner is Any:
-            return OptionalNumber if inner is Number else Any
-        return Optional[inner] if type(None) in args else inner
+        if type(None) not in args:
+            return inner
+        return OptionalNumber if inner in (Number, Any) else Optional[inner]
     if origin is tuple:
         return List[_omega_type(args[0])]
     if hint is float:
