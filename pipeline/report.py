@@ -71,7 +71,8 @@ def _open(path: str):
 
 def training_settings(config: dict) -> str:
     """The training settings a row differs by from the project's defaults (focal alpha 0.25, a constant
-    rate), as a short label; rows pair with baselines of the same settings only ("" for the defaults)."""
+    rate, no weight average), as a short label; rows pair with baselines of the same settings only ("" for
+    the defaults)."""
     parts = []
     alpha = (config.get("loss") or {}).get("alpha", 0.25)
     if alpha != 0.25:
@@ -79,6 +80,9 @@ def training_settings(config: dict) -> str:
     schedule = (config.get("train") or {}).get("lr_schedule", "constant")
     if schedule != "constant":
         parts.append(f"lr {schedule}")
+    ema = (config.get("train") or {}).get("ema_decay", 0.0)
+    if ema:
+        parts.append(f"weight average {ema}")
     return ", ".join(parts)
 
 

@@ -1,6 +1,7 @@
 """Lightning wrappers: the reachability training module and an in-memory scene data module."""
 from __future__ import annotations
 
+import copy
 import logging
 import math
 import os
@@ -112,7 +113,7 @@ class ReachabilityModule(L.LightningModule):
 
     def __init__(self, model_config: dict, lr: float, momentum: float, weight_decay: float, alpha: float,
                  gamma: float, targeted: bool, channels_last: bool = False, lr_schedule: str = "constant",
-                 max_epochs: int = 1):
+                 max_epochs: int = 1, ema_decay: float = 0.0):
         super().__init__()
         self.save_hyperparameters()  # written to the CSV logger's hparams.yaml
         self.model = build_model(model_config)
@@ -121,6 +122,12 @@ class ReachabilityModule(L.LightningModule):
         # the order of float sums, so a run is as deterministic as before (bit-identical when repeated).
         self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         self.model.to(memory_format=self.memory_format)
+        # ema_decay > 0: a moving average of the weights, a submodule (so it travels in the resume checkpoint)
+        # that no optimizer sees; validation scores it and train_fcn returns it
+        self.ema_model = None
+        if ema_decay > 0:
+            self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
+            self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self.history: list[dict] = []
         self._train_loss_sum = 0.0
         self._train_scenes = 0
@@ -138,6 +145,26 @@ class ReachabilityModule(L.LightningModule):
 
     def forward(self, x: Tensor) -> Tensor:
         return self.model(x)  # [B, 1, H, W] logits
+
+    @property
+    def weights_model(self):
+        """The network whose weights are scored on validation and returned: the moving average if on."""
+        return self.model if self.ema_model is None else self.ema_model
+
+    def on_train_batch_end(self, outputs, batch, batch_idx: int) -> None:
+        if self.ema_model is None:
+            return
+        # the warm-up term keeps the first steps' (random) weights from dominating short runs
+        t = int(self.ema_updates)
+        decay = min(float(self.hparams.ema_decay), (1 + t) / (10 + t))
+        with torch.no_grad():
+            current = self.model.state_dict()
+            for name, average in self.ema_model.state_dict().items():
+                if average.is_floating_point():
+                    average.lerp_(current[name], 1.0 - decay)
+                else:  # BatchNorm's step counters
+                    average.copy_(current[name])
+        self.ema_updates += 1
 
     def _loss(self, logits: Tensor, y: Tensor, mask: Tensor) -> Tensor:
         hp = self.hparams
@@ -157,7 +184,7 @@ class ReachabilityModule(L.LightningModule):
 
     def validation_step(self, batch, batch_idx: int) -> None:
         x, y, mask = batch
-        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0].float()  # [B, H, W]
+        logits = self.weights_model(x.contiguous(memory_format=self.memory_format))[:, 0].float()  # [B, H, W]
         loss = self._loss(logits, y, mask)
         n = x.shape[0]
         self.log("val_loss", loss, on_step=False, on_epoch=True, batch_size=n)
@@ -200,7 +227,8 @@ class ReachabilityModule(L.LightningModule):
         self._train_loss_sum, self._train_scenes, self._pending_val = 0.0, 0, {}
         if self.keep_best is not None and self._improves(entry.get(self.keep_best)):
             self.best_epoch = entry["epoch"]
-            self.best_state = {k: v.detach().to("cpu", copy=True) for k, v in self.model.state_dict().items()}
+            self.best_state = {k: v.detach().to("cpu", copy=True)
+                               for k, v in self.weights_model.state_dict().items()}
         if self.patience is not None and self.best_epoch is not None and \
                 entry["epoch"] - self.best_epoch >= self.patience:
             self.trainer.should_stop = True

@@ -44,6 +44,9 @@ class TrainParams:
     precision: str = field(default="32", metadata={"choices": PRECISIONS})
     # | "cosine": the rate annealed from lr towards 0 over max_epochs
     lr_schedule: str = field(default="constant", metadata={"choices": LR_SCHEDULES})
+    # > 0: an exponential moving average of the weights (and BatchNorm statistics), updated after every
+    # step with decay min(ema_decay, (1 + t) / (10 + t)); validation and the returned weights are the average's
+    ema_decay: float = 0.0
 
     def __post_init__(self):
         if not self.width > 0:
@@ -61,6 +64,8 @@ class TrainParams:
             raise ValueError(f"alpha must be <= 1 (negative disables class weighting), got {self.alpha}")
         if self.gamma < 0:
             raise ValueError(f"gamma must be >= 0, got {self.gamma}")
+        if not 0 <= self.ema_decay < 1:
+            raise ValueError(f"train.ema_decay must be in [0, 1) (0 = off), got {self.ema_decay}")
         if self.num_threads is not None and self.num_threads < 1:
             raise ValueError(f"num_threads must be >= 1 or None, got {self.num_threads}")
         if self.scan_channels < 0 or self.scan_spread < 0:

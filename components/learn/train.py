@@ -216,7 +216,8 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
                                     weight_decay=params.weight_decay, alpha=params.alpha, gamma=params.gamma,
                                     targeted=params.targeted, channels_last=parse_device(device)[0] == "cpu",
                                     **({"lr_schedule": params.lr_schedule, "max_epochs": params.max_epochs}
-                                       if params.lr_schedule != "constant" else {}))
+                                       if params.lr_schedule != "constant" else {}),
+                                    **({"ema_decay": params.ema_decay} if params.ema_decay > 0 else {}))
         module.keep_best = best_metric if keep_best else None
         module.patience = patience
         data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val)
@@ -240,7 +241,7 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     if keep_best and module.best_state is not None:
         state = {k: v.numpy().copy() for k, v in module.best_state.items()}
     else:  # no epoch had a defined best_metric (e.g. val_safety with nothing predicted reachable): the last
-        state = _state_dict_numpy(module.model)
+        state = _state_dict_numpy(module.weights_model)
     return TrainResult(state_dict=state, model_config=model_config,
                        history=list(module.history), seconds=seconds, params=params.to_dict(),
                        metrics_csv=metrics_csv if os.path.exists(metrics_csv) else None,

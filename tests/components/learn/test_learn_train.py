@@ -311,3 +311,35 @@ def test_cosine_schedule_anneals_per_epoch_and_the_default_stays_constant(scenes
     assert cosine.history[-1]["train_loss"] != constant.history[-1]["train_loss"]
     with pytest.raises(ValueError, match="train.lr_schedule must be one of constant, cosine, got 'step'"):
         TrainParams.from_dict({"lr_schedule": "step"})
+
+
+def test_weight_average_follows_its_formula_and_leaves_the_optimisation_alone(scenes, tmp_path):
+    five = tuple(a[:5] for a in scenes)  # one step per epoch at batch 5
+    w1 = train_fcn(*five, small_params(max_epochs=1), tmp_path / "w1")
+    w2 = train_fcn(*five, small_params(max_epochs=2), tmp_path / "w2")
+    ema = train_fcn(*five, small_params(max_epochs=2, ema_decay=0.99), tmp_path / "ema")
+    torch.manual_seed(small_params().seed)  # the initial weights, drawn as train_fcn draws them
+    init = {k: v.numpy() for k, v in build_model(w2.model_config).state_dict().items()}
+    # decay min(0.99, (1 + t) / (10 + t)): 0.1 after the first step, 2/11 after the second
+    for name, average in ema.state_dict.items():
+        if average.dtype.kind == "f":
+            expected = 2 / 11 * (0.1 * init[name] + 0.9 * w1.state_dict[name]) + 9 / 11 * w2.state_dict[name]
+            np.testing.assert_allclose(average, expected, rtol=1e-5, atol=1e-6, err_msg=name)
+        else:
+            assert np.array_equal(average, w2.state_dict[name]), name
+    assert [h["train_loss"] for h in ema.history] == [h["train_loss"] for h in w2.history]
+    # the average is not the last step's weights
+    assert not all(np.allclose(v, w2.state_dict[k]) for k, v in ema.state_dict.items() if v.dtype.kind == "f")
+    with pytest.raises(ValueError, match=r"train.ema_decay must be in \[0, 1\) \(0 = off\), got 1.0"):
+        TrainParams.from_dict({"ema_decay": 1.0})
+
+
+def test_a_resumed_fit_with_a_weight_average_gives_the_weights_of_one_never_stopped(scenes, val_scenes, tmp_path):
+    params = lambda n: small_params(max_epochs=n, ema_decay=0.9)  # noqa: E731
+    straight = train_fcn(*scenes, params(3), tmp_path / "straight", val=val_scenes)
+    resume = tmp_path / "resume"
+    resume.mkdir()
+    train_fcn(*scenes, params(2), tmp_path / "stopped", val=val_scenes, resume_dir=resume)
+    resumed = train_fcn(*scenes, params(3), tmp_path / "resumed", val=val_scenes, resume_dir=resume)
+    assert state_dict_to_bytes(resumed.state_dict) == state_dict_to_bytes(straight.state_dict)
+    assert resumed.history == straight.history
