@@ -544,12 +544,12 @@ def spread_table(rows: list[dict]) -> list[str]:
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         key = (r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network"), r["scenes"]["train"],
-               r.get("epochs"))
+               r.get("epochs"), r.get("width"), r.get("training", ""))  # replicates of one setting only
         groups.setdefault(key, []).append(r)
     lines = ["| experiment | model | noise | train scenes, epochs | replicates | accuracy (each; mean, range) | "
              "scene-dependent acc (each) | image gain (each) | context gain, scene-dep. (each) |",
              "|---|---|---|---:|---:|---|---|---|---|"]
-    for (base, noise, variant, network, n_train, epochs), members in groups.items():
+    for (base, noise, variant, network, n_train, epochs, _, _), members in groups.items():
         if len(members) < 2:
             continue
         members = sorted(members, key=lambda r: r.get("replicate", 0))

@@ -78,6 +78,11 @@ def test_replicates_pair_with_their_own_baselines_and_show_their_spread():
     table = "\n".join(spread_table(rows))
     assert "| 2 | 92.0 / 88.0; 90.0, 4.0 |" in table  # the full model: each, mean and range
     assert "+2.0 / -1.0" in table  # image gain per replicate: it does not hold in replicate 1
+    # a setting trained otherwise (here with a weight average) is a spread of its own, not more replicates
+    averaged = [{**r, "training": "weight average 0.999"} for r in rows]
+    table = "\n".join(spread_table(rows + averaged))
+    assert table.count("| 2 | 92.0 / 88.0; 90.0, 4.0 |") == 2 and "| 4 |" not in table
+    assert "(weight average 0.999)" in table
 
 
 def test_blocked_by_the_scene_is_balanced(tmp_path):
@@ -155,6 +160,7 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"loss": {"alpha": 0.25}, "train": {}}) == ""
     assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "cosine"}}) == \
         "loss.alpha=0.5, lr cosine"
+    assert training_settings({"train": {"ema_decay": 0.999}}) == "weight average 0.999"
     default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
     alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
     wide_blind = {**_variant_row("blind", 0.87, 0.8), "training": "", "width": 0.5}
