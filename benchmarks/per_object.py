@@ -110,7 +110,7 @@ def main() -> None:
         cells = []
         for r in args.runs:
             score = auroc(p[r][sel].astype(np.float32), y.astype(np.uint8), np.ones(y.shape, bool))
-            cells.append(f"{_accuracy(p[r][sel], y):.1f} (AUROC {100 * score:.1f})")
+            cells.append(f"{_accuracy(p[r][sel], y):.1f} (AUROC {'n/a' if score is None else f'{100 * score:.1f}'})")
         print(f"| **{cls}** | {int(sel.sum())} | {100 * y.mean():.0f} | " + " | ".join(cells) + " |")
 
 

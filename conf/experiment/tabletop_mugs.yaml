@@ -3,6 +3,7 @@
 defaults:
   - override /corpus: mugs_bowls
   - override /environment: tabletop
+  - override /scale: cpu_12_epochs  # 12 epochs at the cpu scale (scale=paper overrides it)
 name: tabletop_mugs
 scene:
   n_objects: 3
