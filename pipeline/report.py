@@ -71,8 +71,8 @@ def _open(path: str):
 
 def training_settings(config: dict) -> str:
     """The training settings a row differs by from the project's defaults (focal alpha 0.25, a constant
-    rate, no weight average), as a short label; rows pair with baselines of the same settings only ("" for
-    the defaults)."""
+    rate, no weight average, weight decay 1e-4, 50 corpus instances a class), as a short label; rows pair
+    with baselines of the same settings only ("" for the defaults)."""
     parts = []
     alpha = (config.get("loss") or {}).get("alpha", 0.25)
     if alpha != 0.25:
@@ -83,6 +83,12 @@ def training_settings(config: dict) -> str:
     ema = (config.get("train") or {}).get("ema_decay", 0.0)
     if ema:
         parts.append(f"weight average {ema}")
+    weight_decay = (config.get("train") or {}).get("weight_decay", 0.0001)
+    if weight_decay != 0.0001:
+        parts.append(f"weight decay {weight_decay:g}")
+    instances = (config.get("corpus") or {}).get("instances_per_class", 50)
+    if instances != 50:
+        parts.append(f"{instances} instances a class")
     return ", ".join(parts)
 
 
@@ -127,10 +133,20 @@ def summarise(manifest_path: Path) -> dict | None:
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
         "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
         "training": training_settings(config),
+        "labels": labelled_scenes(tasks),
         "label_noise": float(np.mean(label_noise)) if label_noise else None,
         "seconds": manifest.get("seconds"), "tasks": tasks,
         "blocking": blocking_metrics(tasks),
     }
+
+
+def labelled_scenes(tasks: list[dict]) -> str:
+    """A fingerprint of the run's labelled scenes (its plan_check keys): rows compare, pair and count as
+    replicates only where they were trained and tested on the same scenes and labels."""
+    import hashlib
+
+    keys = sorted(t["key"] for t in tasks if t["stage"] == "plan_check")
+    return hashlib.sha256("\n".join(keys).encode()).hexdigest()[:16]
 
 
 def blocking_metrics(tasks: list[dict]) -> dict | None:
@@ -233,8 +249,10 @@ def replicates_of(row: dict, rows: list[dict]) -> list[dict]:
 
 
 def _same_training(a: dict, b: dict) -> bool:
-    """Trained alike: the same network width and the same non-default training settings."""
-    return a.get("width") == b.get("width") and a.get("training", "") == b.get("training", "")
+    """Trained alike: the same network width, the same non-default training settings and the same labelled
+    scenes (rows without a fingerprint, as in tests, compare on the rest)."""
+    return (a.get("width") == b.get("width") and a.get("training", "") == b.get("training", "")
+            and a.get("labels") == b.get("labels"))
 
 
 def _model_name(row: dict) -> str:
@@ -544,12 +562,12 @@ def spread_table(rows: list[dict]) -> list[str]:
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         key = (r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network"), r["scenes"]["train"],
-               r.get("epochs"), r.get("width"), r.get("training", ""))  # replicates of one setting only
+               r.get("epochs"), r.get("width"), r.get("training", ""), r.get("labels"))  # one setting's replicates
         groups.setdefault(key, []).append(r)
     lines = ["| experiment | model | noise | train scenes, epochs | replicates | accuracy (each; mean, range) | "
              "scene-dependent acc (each) | image gain (each) | context gain, scene-dep. (each) |",
              "|---|---|---|---:|---:|---|---|---|---|"]
-    for (base, noise, variant, network, n_train, epochs, _, _), members in groups.items():
+    for (base, noise, variant, network, n_train, epochs, *_), members in groups.items():
         if len(members) < 2:
             continue
         members = sorted(members, key=lambda r: r.get("replicate", 0))

@@ -66,7 +66,7 @@ def test_verdict_holds_only_against_its_baselines():
 
 
 def test_replicates_pair_with_their_own_baselines_and_show_their_spread():
-    from pipeline.report import _verdict, spread_table
+    from pipeline.report import _verdict, find_variant, spread_table
 
     def rep(variant, accuracy, dependent, replicate):
         return {**_variant_row(variant, accuracy, dependent), "replicate": replicate}
@@ -83,6 +83,11 @@ def test_replicates_pair_with_their_own_baselines_and_show_their_spread():
     table = "\n".join(spread_table(rows + averaged))
     assert table.count("| 2 | 92.0 / 88.0; 90.0, 4.0 |") == 2 and "| 4 |" not in table
     assert "(weight average 0.999)" in table
+    # other labelled scenes (another corpus, say) are another setting too, and pair with their own baselines
+    other_scenes = [{**r, "labels": "other"} for r in rows]
+    table = "\n".join(spread_table(rows + other_scenes))
+    assert table.count("| 2 | 92.0 / 88.0; 90.0, 4.0 |") == 2
+    assert find_variant(rows + other_scenes, other_scenes[0], "blind") is other_scenes[1]
 
 
 def test_blocked_by_the_scene_is_balanced(tmp_path):
@@ -161,6 +166,8 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "cosine"}}) == \
         "loss.alpha=0.5, lr cosine"
     assert training_settings({"train": {"ema_decay": 0.999}}) == "weight average 0.999"
+    assert training_settings({"train": {"weight_decay": 0.001}, "corpus": {"instances_per_class": 200}}) == \
+        "weight decay 0.001, 200 instances a class"
     default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
     alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
     wide_blind = {**_variant_row("blind", 0.87, 0.8), "training": "", "width": 0.5}
