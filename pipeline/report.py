@@ -7,6 +7,7 @@ published figures, kept here for comparison."""
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from datetime import date
@@ -143,8 +144,6 @@ def summarise(manifest_path: Path) -> dict | None:
 def labelled_scenes(tasks: list[dict]) -> str:
     """A fingerprint of the run's labelled scenes (its plan_check keys): rows compare, pair and count as
     replicates only where they were trained and tested on the same scenes and labels."""
-    import hashlib
-
     keys = sorted(t["key"] for t in tasks if t["stage"] == "plan_check")
     return hashlib.sha256("\n".join(keys).encode()).hexdigest()[:16]
 
@@ -413,8 +412,12 @@ def prediction_figure(row: dict, out_dir: Path) -> Path | None:
     fig.suptitle(f"{row['experiment']} (noise={row['noise']}), test scene {task['scene']}: "
                  "yellow reachable, blue unreachable, purple no proposal", fontsize=9)
     out_dir.mkdir(parents=True, exist_ok=True)
+    # one file per row: rows that differ only in training settings, epochs, width or replicate get their own
+    setting = "_".join(str(v) for v in (row.get("epochs"), row.get("width"), row.get("replicate") or 0,
+                                         row.get("training", ""), row.get("labels", "")))
+    tag = hashlib.sha256(setting.encode()).hexdigest()[:8]
     path = out_dir / (f"prediction_{row['experiment']}_{row.get('variant', 'fcn')}_{row['noise']}"
-                      f"_{row['scenes']['train']}.png")
+                      f"_{row['scenes']['train']}_{tag}.png")
     fig.savefig(path)
     plt.close(fig)
     return path
