@@ -198,7 +198,8 @@ def test_report_is_generated_from_the_manifest(smoke, tmp_path):
     row = next(line for line in text.splitlines() if line.startswith("| smoke |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[7] == f"{100 * manifest['metrics']['accuracy']:.1f}"  # the accuracy is the manifest's
-    assert (tmp_path / "docs" / "img" / "results" / "prediction_smoke_fcn_pixel_none_6.png").is_file()
+    # one figure per row, its settings tagged in the name
+    assert len(list((tmp_path / "docs" / "img" / "results").glob("prediction_smoke_fcn_pixel_none_6_*.png"))) == 1
     missing = subprocess.run([sys.executable, "-m", "pipeline.report", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "neither a manifest.json nor a folder" in missing.stderr
