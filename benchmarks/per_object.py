@@ -62,17 +62,18 @@ def seen_objects(run: str) -> set[str]:
 
 def predict_on(model_run: str, data_run: str, split: str = "test", max_scenes: int | None = None) -> np.ndarray:
     """`model_run`'s trained model on `data_run`'s `split` scenes: p per proposal, in split_proposals' order."""
-    from components.learn.train import load_state_dict_bytes, predict_proba
+    from components.learn.predictor import ReachabilityPredictor
+    from components.learn.train import predict_proba
 
-    trained = _open(next(t for t in _tasks(model_run) if t["stage"] == "train")["path"])
-    state = load_state_dict_bytes(np.asarray(trained["checkpoint"][:]).tobytes())
-    encoded = sorted((t["scene"], t["path"]) for t in _tasks(data_run)
-                     if t["stage"] == "encode" and _role(t) == split)[:max_scenes]
-    x = np.stack([np.asarray(_open(path)["x"][:]) for _, path in encoded])
-    mask = np.stack([np.asarray(_open(path)["mask"][:]) for _, path in encoded])
-    if trained.attrs.get("blank_depth"):
+    train_path = next(t for t in _tasks(model_run) if t["stage"] == "train")["path"]
+    model = ReachabilityPredictor.from_checkpoint(train_path).model
+    encoded = [_open(path) for _, path in sorted((t["scene"], t["path"]) for t in _tasks(data_run)
+                                                   if t["stage"] == "encode" and _role(t) == split)[:max_scenes]]
+    x = np.stack([np.asarray(e["x"][:]) for e in encoded])
+    mask = np.stack([np.asarray(e["mask"][:]) for e in encoded])
+    if _open(train_path).attrs.get("blank_depth"):  # as evaluate scores a blanked model
         x[:, 0] = 0.0
-    p = predict_proba(state, trained.attrs["model"], x)
+    p = predict_proba(model, None, x)
     return np.concatenate([p[i][mask[i]] for i in range(len(encoded))])  # raster order = grasps order
 
 

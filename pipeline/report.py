@@ -75,16 +75,17 @@ def training_settings(config: dict) -> str:
     rate, no weight average, weight decay 1e-4, 50 corpus instances a class), as a short label; rows pair
     with baselines of the same settings only ("" for the defaults)."""
     parts = []
+    train = config.get("train") or {}
     alpha = (config.get("loss") or {}).get("alpha", 0.25)
     if alpha != 0.25:
         parts.append(f"loss.alpha={alpha}")
-    schedule = (config.get("train") or {}).get("lr_schedule", "constant")
+    schedule = train.get("lr_schedule", "constant")
     if schedule != "constant":
         parts.append(f"lr {schedule}")
-    ema = (config.get("train") or {}).get("ema_decay", 0.0)
+    ema = train.get("ema_decay", 0.0)
     if ema:
         parts.append(f"weight average {ema}")
-    weight_decay = (config.get("train") or {}).get("weight_decay", 0.0001)
+    weight_decay = train.get("weight_decay", 0.0001)
     if weight_decay != 0.0001:
         parts.append(f"weight decay {weight_decay:g}")
     instances = (config.get("corpus") or {}).get("instances_per_class", 50)
@@ -238,13 +239,18 @@ def _verdict(row: dict, rows: list[dict] | None = None) -> str:
     return f"{text} ({'; '.join(parts)})"
 
 
+def setting_of(row: dict) -> tuple:
+    """What replicates of one setting share: experiment, noise, model, scene counts, epochs, width, training
+    settings and labelled scenes (everything but `+train.replicate`)."""
+    return (row.get("base", row["experiment"]), row["noise"], row.get("variant"), row.get("network"),
+            tuple(sorted((row.get("scenes") or {}).items())), row.get("epochs"), row.get("width"),
+            row.get("training", ""), row.get("labels"))
+
+
 def replicates_of(row: dict, rows: list[dict]) -> list[dict]:
-    """The other replicates of `row`'s setting (same experiment, noise, model, scenes and epochs)."""
+    """The other replicates of `row`'s setting (setting_of)."""
     return [r for r in rows if r is not row and r.get("replicate", 0) != row.get("replicate", 0)
-            and r.get("base", r["experiment"]) == row.get("base", row["experiment"]) and r["noise"] == row["noise"]
-            and r.get("variant") == row.get("variant") and r.get("network") == row.get("network")
-            and r.get("scenes") == row.get("scenes") and r.get("epochs") == row.get("epochs")
-            and _same_training(r, row)]
+            and setting_of(r) == setting_of(row)]
 
 
 def _same_training(a: dict, b: dict) -> bool:
@@ -564,16 +570,16 @@ def spread_table(rows: list[dict]) -> list[str]:
     lead over its blanked and context-free baselines (same replicate) holds in every one."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        key = (r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network"), r["scenes"]["train"],
-               r.get("epochs"), r.get("width"), r.get("training", ""), r.get("labels"))  # one setting's replicates
-        groups.setdefault(key, []).append(r)
+        groups.setdefault(setting_of(r), []).append(r)
     lines = ["| experiment | model | noise | train scenes, epochs | replicates | accuracy (each; mean, range) | "
              "scene-dependent acc (each) | image gain (each) | context gain, scene-dep. (each) |",
              "|---|---|---|---:|---:|---|---|---|---|"]
-    for (base, noise, variant, network, n_train, epochs, *_), members in groups.items():
+    for members in groups.values():
         if len(members) < 2:
             continue
         members = sorted(members, key=lambda r: r.get("replicate", 0))
+        base, noise, n_train, epochs = (members[0].get("base", members[0]["experiment"]), members[0]["noise"],
+                                        members[0]["scenes"]["train"], members[0].get("epochs"))
         acc = [100 * r["metrics"]["accuracy"] for r in members]
         dep = [(_dependent(r) or {}).get("accuracy") for r in members]
         gains, contexts = [], []
