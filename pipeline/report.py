@@ -70,14 +70,35 @@ def _open(path: str):
     return zarr.open_group(path, mode="r")
 
 
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def _conf_value(relative: str, dotted: str):
+    """A default from the project's conf/ tree (`relative` yaml file, `dotted` key); None where absent."""
+    import yaml
+
+    path = CONF / relative
+    if not path.is_file():
+        return None
+    value = yaml.safe_load(path.read_text()) or {}
+    for part in dotted.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return None
+        value = value[part]
+    return value
+
+
 def training_settings(config: dict) -> str:
-    """The training settings a row differs by from the project's defaults (focal alpha 0.25, a constant
-    rate, no weight average, weight decay 1e-4, 50 corpus instances a class), as a short label; rows pair
-    with baselines of the same settings only ("" for the defaults)."""
+    """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha and
+    weight decay of conf/config.yaml, the corpus's own instances a class; a constant rate and no weight
+    average, which are absent there), as a short label; rows pair with baselines of the same settings only
+    ("" for the defaults)."""
     parts = []
     train = config.get("train") or {}
-    alpha = (config.get("loss") or {}).get("alpha", 0.25)
-    if alpha != 0.25:
+    corpus = config.get("corpus") or {}
+    default_alpha = _conf_value("config.yaml", "loss.alpha")
+    alpha = (config.get("loss") or {}).get("alpha", default_alpha)
+    if alpha != default_alpha:
         parts.append(f"loss.alpha={alpha}")
     schedule = train.get("lr_schedule", "constant")
     if schedule != "constant":
@@ -85,11 +106,12 @@ def training_settings(config: dict) -> str:
     ema = train.get("ema_decay", 0.0)
     if ema:
         parts.append(f"weight average {ema}")
-    weight_decay = train.get("weight_decay", 0.0001)
-    if weight_decay != 0.0001:
+    default_weight_decay = _conf_value("config.yaml", "train.weight_decay")
+    weight_decay = train.get("weight_decay", default_weight_decay)
+    if weight_decay != default_weight_decay:
         parts.append(f"weight decay {weight_decay:g}")
-    instances = (config.get("corpus") or {}).get("instances_per_class", 50)
-    if instances != 50:
+    instances = corpus.get("instances_per_class")
+    if "name" in corpus and instances != _conf_value(f"corpus/{corpus['name']}.yaml", "instances_per_class"):
         parts.append(f"{instances} instances a class")
     return ", ".join(parts)
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from components.learn.encode import encode_scene
+from components.learn.encode import CH_DEPTH, encode_scene
 from components.learn.train import build_model, load_state_dict_bytes
 
 PROPOSAL_COLUMNS = ("u", "v", "theta", "sigma", "nx", "ny", "nz")
@@ -45,9 +45,12 @@ class Proposals:
 
 
 class ReachabilityPredictor:
-    def __init__(self, state_dict: dict, model_config: dict, device: str = "cpu"):
+    def __init__(self, state_dict: dict, model_config: dict, device: str = "cpu", blank_depth: bool = False):
+        """`blank_depth`: the model is a depth-blanked baseline (trained and evaluated with the depth channel
+        zeroed), so its input gets the same zeroed channel here."""
         self.model_config = dict(model_config)
         self.device = device
+        self.blank_depth = bool(blank_depth)
         self.model = build_model(self.model_config)
         self.model.load_state_dict({k: torch.as_tensor(np.asarray(v)) for k, v in state_dict.items()}, strict=True)
         self.model.to(device).eval()
@@ -64,7 +67,8 @@ class ReachabilityPredictor:
         if "checkpoint" not in group or "model" not in group.attrs:
             raise ValueError(f"checkpoint {path}: has no `checkpoint` array or `model` attribute")
         state = load_state_dict_bytes(np.asarray(group["checkpoint"][...]).tobytes())
-        return cls(state, json.loads(json.dumps(group.attrs["model"])), device=device)
+        return cls(state, json.loads(json.dumps(group.attrs["model"])), device=device,
+                   blank_depth=bool(group.attrs.get("blank_depth", False)))
 
     def predict(self, depth: np.ndarray, proposals: Proposals) -> np.ndarray:
         """p(reachable) [m] float32, one per proposal, in the proposals' order."""
@@ -75,6 +79,8 @@ class ReachabilityPredictor:
             raise ValueError("depth has NaN or infinite values (use 0 for no return)")
         encoded = encode_scene(depth, proposals.uv, proposals.theta, proposals.sigma, proposals.normal,
                                np.zeros(len(proposals), dtype=bool))
+        if self.blank_depth:  # as the train and evaluate stages feed a depth-blanked baseline
+            encoded.x[CH_DEPTH] = 0.0
         with torch.no_grad():
             x = torch.from_numpy(encoded.x[None]).to(self.device)
             p = torch.sigmoid(self.model(x)[0, 0]).cpu().numpy()

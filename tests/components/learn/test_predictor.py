@@ -47,6 +47,28 @@ def test_predict_matches_the_training_encoder(artifact):
     assert p.shape == (len(table),) and ((0 <= p) & (p <= 1)).all()
 
 
+def test_a_depth_blanked_baseline_gets_its_depth_channel_zeroed(artifact, tmp_path):
+    """A train artifact with blank_depth (baseline=blind) predicts from zeroed depth, as evaluate scores it."""
+    _, model = artifact
+    store = Store(tmp_path / "store")
+    store.prepare()
+    blob = np.frombuffer(state_dict_to_bytes(model.state_dict()), dtype=np.uint8)
+    path = store.write("train", "blind", StageOutput({"checkpoint": blob}, {"model": model.config(), "blank_depth": True}),
+                       {"stage": "train"})
+    depth, table = _scene()
+    proposals = Proposals.from_table(table)
+    predictor = ReachabilityPredictor.from_checkpoint(path)
+    assert predictor.blank_depth
+    p = predictor.predict(depth, proposals)
+    # the depth does not matter to it, and the result is the model's on the zeroed image
+    np.testing.assert_array_equal(p, predictor.predict(depth * 2.0, proposals))
+    encoded = encode_scene(np.zeros_like(depth), proposals.uv, proposals.theta, proposals.sigma, proposals.normal,
+                           np.zeros(len(table), bool))
+    full = predict_proba(model, None, encoded.x[None])[0]
+    np.testing.assert_allclose(p, full[proposals.uv[:, 1], proposals.uv[:, 0]], atol=1e-6)
+    assert not np.allclose(p, ReachabilityPredictor.from_checkpoint(artifact[0]).predict(depth, proposals), atol=1e-6)
+
+
 def test_bad_inputs_are_named(artifact, tmp_path):
     path, _ = artifact
     depth, table = _scene()
