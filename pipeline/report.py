@@ -619,6 +619,96 @@ def spread_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+# Issue 10's goals: table columns, each of parts (name, target in points, strict: above rather than at least,
+# signed: the value is a difference of two models).
+GOAL_SD_MIN = 100  # the scene-dependent goals apply to rows with at least this many scene-dependent test proposals
+GOALS = (
+    ("beats context-free: all / scene-dep.", (("beats context-free overall", 0.0, True, True),
+                                              ("beats context-free on the scene-dependent proposals", 0.0, True, True))),
+    ("new protocol: image gain / lead over context-free (>= 10)", (("image gain >= 10 (new protocol)", 10.0, False, True),
+                                                                   ("lead over context-free >= 10 (new protocol)", 10.0, False, True))),
+    (f"scene-dep. accuracy (>= 85) / context gain (>= 25), rows with >= {GOAL_SD_MIN}",
+     (("scene-dependent accuracy >= 85", 85.0, False, False), ("context gain >= 25", 25.0, False, True))),
+    ("calibrated test safety (>= 93 at a 95 target)", (("calibrated test safety >= 93", 93.0, False, False),)),
+    ("tabletop_3dnet: over the majority (>= 10) / recall (>= 50)", (("tabletop_3dnet over the majority >= 10", 10.0, False, True),
+                                                                    ("tabletop_3dnet recall >= 50", 50.0, False, False))),
+)
+NO_THRESHOLD = "no threshold"  # a calibration whose validation scenes reach no threshold: the goal is not met
+
+
+def _points(a, b=None):
+    """100 a, or 100 (a - b) where b is given; None where a is missing."""
+    if a is None:
+        return None
+    return 100 * (a - b) if b is not None else 100 * a
+
+
+def _goal_met(value, target: float, strict: bool) -> bool | None:
+    if value is None:
+        return None
+    if value == NO_THRESHOLD:
+        return False
+    return value > target if strict else value >= target
+
+
+def _goal_values(r: dict, rows: list[dict]) -> list[tuple | None]:
+    """One tuple of measured values (points, None where a run it needs is missing) per GOALS column, or None
+    where the goal does not apply to the row. Differences are signed."""
+    m, dep = r["metrics"], _dependent(r) or {}
+    cf, blind = find_variant(rows, r, _baseline_variant(r, "context_free")), find_variant(rows, r, "blind")
+    cf_acc = cf["metrics"]["accuracy"] if cf else None
+    cf_dep = (_dependent(cf) or {}).get("accuracy") if cf else None
+    dep_acc = dep.get("accuracy")
+    lead_all = _points(m["accuracy"], cf_acc) if cf else None
+    lead_dep = _points(dep_acc, cf_dep) if cf_dep is not None and dep_acc is not None else None
+    base = r.get("base", r["experiment"])
+    out = [(lead_all, lead_dep)]
+    out.append((_points(m["accuracy"], blind["metrics"]["accuracy"]) if blind else None, lead_all)
+               if base.startswith("varied_") else None)
+    out.append((_points(dep_acc), lead_dep) if (dep.get("n_proposals") or 0) >= GOAL_SD_MIN else None)
+    cal = m.get("calibrated") or {}
+    if cal and abs((cal.get("target_safety") or 0) - 0.95) < 1e-9:
+        out.append((NO_THRESHOLD if cal.get("threshold") is None else _points(cal.get("test_safety")),))
+    else:
+        out.append(None)
+    majority = (m.get("majority") or {}).get("accuracy")
+    out.append((_points(m["accuracy"], majority) if majority is not None else None, _points(m.get("recall")))
+               if base == "tabletop_3dnet" else None)
+    return out
+
+
+def goal_table(rows: list[dict]) -> tuple[list[str], list[str]]:
+    """Per full model: issue 10's goals, met or not, with the measured value ("-" where a goal does not apply,
+    n/a where a run it needs is missing); and one summary line per goal."""
+    lines = ["| experiment | model | noise | train scenes, epochs | " + " | ".join(c for c, _ in GOALS) + " |",
+             "|---|---|---|---:|" + "---|" * len(GOALS)]
+    tally: dict[str, list[int]] = {name: [0, 0] for _, parts in GOALS for name, *_ in parts}  # [met, measured]
+    for r in rows:
+        if _is_baseline(r) or r["experiment"].endswith("_untargeted"):
+            continue
+        cells = []
+        for (_, parts), values in zip(GOALS, _goal_values(r, rows)):
+            if values is None:
+                cells.append("-")
+                continue
+            texts = []
+            for (name, target, strict, signed), value in zip(parts, values):
+                met = _goal_met(value, target, strict)
+                if met is None:
+                    texts.append("n/a")
+                    continue
+                tally[name][0] += int(met)
+                tally[name][1] += 1
+                shown = value if isinstance(value, str) else f"{value:+.1f}" if signed else f"{value:.1f}"
+                texts.append(f"{'met' if met else '**not met**'} {shown}")
+            cells.append(" / ".join(texts))
+        lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | {r['scenes']['train']}, {r['epochs']} | "
+                     + " | ".join(cells) + " |")
+    summary = [f"- {name}: met in {met} of {measured} rows where measured" for name, (met, measured) in tally.items()
+               if measured]
+    return lines, summary
+
+
 def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:
     """(base, noise, variant, network, epochs) -> rows over >= 2 training-set sizes, by size."""
     curves: dict[tuple, dict[int, dict]] = {}
@@ -770,6 +860,23 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
         "same scenes and labels). Image gain: full minus blanked accuracy, each replicate against its own "
         "blanked twin; context gain: full minus context-free accuracy on the scene-dependent proposals. A "
         "gain smaller than the range of the replicates is not a finding.", spread_table(rows))
+    goals, goal_summary = goal_table(rows)
+    if len(goals) > 2:
+        lines += _section(
+            "The goals of issue 10, met or not",
+            "Each full model against the goals it is held to: it beats its context-free baseline (accuracy at "
+            "p = 0.5, points) overall and on the scene-dependent proposals; on the new protocol (varied_*) it "
+            "beats the blanked and the context-free baselines by 10 points; where a row has at least "
+            f"{GOAL_SD_MIN} scene-dependent test proposals, 85% accuracy on them and a context gain of 25 points; "
+            "a calibrated threshold (target 0.95, chosen on validation scenes of unseen objects) reaches 0.93 "
+            "test safety (\"no threshold\": none reaches the target on the validation scenes, not met); "
+            "tabletop_3dnet clears "
+            "its majority class by 10 points with a recall of 50%. \"-\": the goal does not apply; n/a: a run it "
+            "needs (a baseline trained alike) is missing. What was tried where a goal is not met (width, "
+            "resolution, scenes, epochs, loss weighting, schedules, weight averaging and decay, corpus size, "
+            "input channels), what the learning curve predicts and which setting should reach it on a GPU "
+            "(`scale=paper`: 640x480, full width) are in docs/experiments.md.",
+            [*goals, "", *goal_summary])
     lines += learning_curve_section(rows, out, figures_dir)
     remarks = notes(rows)
     if remarks:

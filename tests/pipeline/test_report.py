@@ -181,3 +181,31 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert find_variant(rows, {**full, "training": "", "width": 0.5}, "blind") is wide_blind
     assert find_variant(rows, {**full, "training": "lr cosine"}, "blind") is None
     assert "(loss.alpha=0.5)" in _model_name(full)
+
+
+def test_goal_table_says_which_goal_each_row_meets():
+    from pipeline.report import goal_table
+
+    def varied(variant, accuracy, dependent):
+        row = _variant_row(variant, accuracy, dependent, experiment="varied_tabletop")
+        row.update(base="varied_tabletop")
+        return row
+
+    full = varied("fcn_pixel", 0.80, 0.78)
+    full["metrics"]["calibrated"] = {"target_safety": 0.95, "threshold": None, "test_safety": None}
+    rows = [full, varied("context_free", 0.69, 0.50), varied("blind", 0.73, 0.64)]
+    lines, summary = goal_table(rows)
+    assert len(lines) == 3  # header, rule, the one full model (baselines get no row)
+    cells = [c.strip() for c in lines[2].split("|")[5:-1]]
+    assert cells[0] == "met +11.0 / met +28.0"  # beats context-free overall and on the scene-dependent proposals
+    assert cells[1] == "**not met** +7.0 / met +11.0"  # image gain 7 < 10; lead over context-free 11 >= 10
+    assert cells[2] == "**not met** 78.0 / met +28.0"  # 150 scene-dependent proposals: the 85% and +25 goals apply
+    assert cells[3] == "**not met** no threshold" and cells[4] == "-"  # not tabletop_3dnet
+    assert "- image gain >= 10 (new protocol): met in 0 of 1 rows where measured" in summary
+    # without its baselines a goal is unmeasured (n/a), never met
+    lines, summary = goal_table([full])
+    assert lines[2].split("|")[5].strip() == "n/a / n/a"
+    assert not any("beats context-free" in line for line in summary)
+    # the new-protocol goals do not apply to the seed's protocol
+    mugs = _variant_row("fcn_pixel", 0.9, 0.7)
+    assert goal_table([mugs])[0][2].split("|")[6].strip() == "-"
