@@ -98,7 +98,8 @@ def _preload(registry: str, stage_names: tuple[str, ...]) -> float:
     return load_registry(registry).preload(stage_names)
 
 
-def _process_worker_init(registry: str, stage_names: tuple[str, ...], log_queue, level: int, preload_queue) -> None:
+def _process_worker_init(registry: str, stage_names: tuple[str, ...], log_queue, level: int, preload_queue,
+                         driver_pid: int) -> None:
     """A spawned worker's start: its log records go to the driver (terminal, Hydra's job log), then the imports
     (their seconds to `preload_queue`)."""
     root = logging.getLogger()
@@ -106,19 +107,23 @@ def _process_worker_init(registry: str, stage_names: tuple[str, ...], log_queue,
         root.removeHandler(handler)
     root.addHandler(logging.handlers.QueueHandler(log_queue))
     root.setLevel(level)
-    _exit_with_parent()
+    _exit_with_parent(driver_pid)
     preload_queue.put(_preload(registry, stage_names))
 
 
-def _exit_with_parent(interval_s: float = 0.5) -> None:
+def _exit_with_parent(driver_pid: int, interval_s: float = 0.5) -> None:
     """A worker whose driver died (killed, even with SIGKILL) exits within `interval_s` instead of finishing
-    its task into the store behind the user's back; its unfinished write stays a temp folder (never read)."""
-    parent = os.getppid()
+    its task into the store behind the user's back; its unfinished write stays a temp folder (never read).
+    The driver's pid comes from the driver: a worker that the pool was still starting when the driver died
+    starts orphaned, and its own first parent would be init, so it would never see a change (and it would
+    wait on its call queue forever, as it holds that pipe's write end itself)."""
+    if os.getppid() != driver_pid:
+        os._exit(1)
 
     def watch() -> None:
         while True:
             time.sleep(interval_s)
-            if os.getppid() != parent:
+            if os.getppid() != driver_pid:
                 os._exit(1)
 
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
@@ -194,7 +199,7 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
         pool = concurrent.futures.ProcessPoolExecutor(
             workers, mp_context=context, initializer=_process_worker_init,
             initargs=(runtime.registry, stage_names, log_queue, logging.getLogger().getEffectiveLevel(),
-                      preload_queue))
+                      preload_queue, os.getpid()))
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
     try:

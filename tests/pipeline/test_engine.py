@@ -56,3 +56,17 @@ def test_the_engine_package_imports_nothing_of_the_application():
         for needle in ("import components", "from components", "pipeline.stages", "pipeline.layout", "import torch",
                        "per_scene", "scene_index", "robot"):
             assert needle not in text, f"{path.name} mentions {needle!r}"
+
+
+@pytest.mark.parametrize("driver_alive", [True, False])
+def test_a_worker_started_after_its_driver_died_exits(driver_alive):
+    """A process worker watches the driver's pid it was given, not its own first parent: one that the pool was
+    still starting when the driver was killed starts orphaned (its parent already init) and must exit, not
+    wait on its call queue forever."""
+    script = ("import os, sys, time\n"
+              "from pipeline.engine.execute import _exit_with_parent\n"
+              f"_exit_with_parent(os.getppid() if {driver_alive} else -1, interval_s=0.05)\n"
+              "time.sleep(0.3)\n"
+              "print('alive')\n")
+    proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert (proc.returncode, proc.stdout.strip()) == ((0, "alive") if driver_alive else (1, ""))
