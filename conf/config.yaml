@@ -55,10 +55,10 @@ train:
   batch_size: 5
   lr: 0.01
   momentum: 0.9
-  # 1e-3 since session 9 (1e-4 before): on varied_tabletop at 1,200 scenes, paired with 1e-4 at the same seed,
-  # AUROC +4.4 / +2.4 and unseen bowls much better; tabletop_mugs (three seeds) and tabletop_3dnet are
-  # unchanged within their spread (docs/experiments.md, sessions 8-9). `train.weight_decay=0.0001` is the old one.
-  weight_decay: 0.001
+  # 3e-3 since session 9 (1e-4 before). On varied_tabletop at 1,200 scenes, paired at the same seeds, AUROC
+  # 85.3 / 88.0 (1e-4) -> 89.7 / 90.4 (1e-3) -> 91.7 / 92.2 (3e-3); unseen bowls gain most. tabletop_mugs and
+  # tabletop_3dnet are unchanged within their spread (docs/experiments.md, session 9).
+  weight_decay: 0.003
 
 evaluate:
   threshold: 0.5

@@ -166,9 +166,9 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "cosine"}}) == \
         "loss.alpha=0.5, lr cosine"
     assert training_settings({"train": {"ema_decay": 0.999}}) == "weight average 0.999"
-    assert training_settings({"train": {"weight_decay": 0.003},
+    assert training_settings({"train": {"weight_decay": 0.0005},
                               "corpus": {"name": "mugs_bowls", "instances_per_class": 200}}) == \
-        "weight decay 0.003, 200 instances a class"
+        "weight decay 0.0005, 200 instances a class"
     # each corpus's own default count is no difference (clutter33, tabletop_3dnet's corpus, has 20 a class)
     assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 20}}) == ""
     assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 50}}) == "50 instances a class"
