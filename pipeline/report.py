@@ -710,13 +710,14 @@ def goal_table(rows: list[dict]) -> tuple[list[str], list[str]]:
 
 
 def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:
-    """(base, noise, variant, network, epochs) -> rows over >= 2 training-set sizes, by size."""
+    """(base, noise, variant, network, epochs, width, training settings) -> rows over >= 2 training-set sizes, by
+    size: a curve joins sizes trained alike only (before, a size's last row of any weight decay was taken)."""
     curves: dict[tuple, dict[int, dict]] = {}
     for r in rows:
         if r.get("replicate"):
             continue  # the curve is of first runs; replicates are in the spread table
         curves.setdefault((r.get("base", r["experiment"]), r["noise"], r.get("variant"), r.get("network"),
-                           r.get("epochs")), {})[r["scenes"]["train"]] = r
+                           r.get("epochs"), r.get("width"), r.get("training", "")), {})[r["scenes"]["train"]] = r
     return {k: [v[n] for n in sorted(v)] for k, v in curves.items() if len(v) >= 2}
 
 
@@ -728,7 +729,7 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
     lines = ["## Learning curve (test accuracy %, overall / scene-dependent, by training scenes)", "",
              "| experiment | noise | model | " + " | ".join(str(n) for n in sizes) + " |",
              "|---|---|---|" + "---:|" * len(sizes)]
-    for (base, noise, variant, _, _), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
+    for (base, noise, variant, *_), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
                                                                                       VARIANTS.index(kv[0][2]))):
         by_size = {r["scenes"]["train"]: r for r in curve}
         cells = [("" if n not in by_size else f"{_pct(by_size[n]['metrics']['accuracy'])} / {_dep_txt(by_size[n])}")
@@ -739,7 +740,7 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
                   "the tuned threshold / AUROC, %):", "",
                   "| experiment | noise | model | " + " | ".join(str(n) for n in sizes) + " |",
                   "|---|---|---|" + "---:|" * len(sizes)]
-        for (base, noise, variant, _, _), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
+        for (base, noise, variant, *_), curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1],
                                                                                           VARIANTS.index(kv[0][2]))):
             by_size = {r["scenes"]["train"]: r for r in curve}
             cells = [("" if n not in by_size else f"{_pct(_tuned(by_size[n]))} / {_auroc(by_size[n])}") for n in sizes]
@@ -751,7 +752,7 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
         bases = sorted({k[0] for k in curves})
         fig, axes = plt.subplots(1, len(bases), figsize=(5.5 * len(bases), 3.8), dpi=100, squeeze=False)
         for ax, base in zip(axes[0], bases):
-            for (b, noise, variant, _, _), curve in curves.items():
+            for (b, noise, variant, *_), curve in curves.items():
                 if b != base:
                     continue
                 n = [r["scenes"]["train"] for r in curve]

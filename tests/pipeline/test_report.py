@@ -157,6 +157,10 @@ def test_learning_curve_lists_each_size_at_p_half_and_at_the_tuned_threshold(tmp
     text = "\n".join(learning_curve_section([large, small], tmp_path / "results.md", tmp_path / "img"))
     assert "| varied_tabletop | none | VGG16-FCN + pixel path | 70.0 / n/a | 80.0 / n/a |" in text
     assert "| varied_tabletop | none | VGG16-FCN + pixel path | 72.0 / 90.0 | 81.8 / 89.4 |" in text
+    # a row trained otherwise at one size joins no curve of the default rows (it has no second size)
+    other = {**_row("varied_tabletop", accuracy=0.60, train=1200), "training": "weight decay 0.0001"}
+    text = "\n".join(learning_curve_section([large, small, other], tmp_path / "results.md", tmp_path / "img"))
+    assert "| 70.0 / n/a | 80.0 / n/a |" in text and "60.0" not in text
 
 
 def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
