@@ -65,15 +65,15 @@ def predict_on(model_run: str, data_run: str, split: str = "test", max_scenes: i
     from components.learn.predictor import ReachabilityPredictor
     from components.learn.train import predict_proba
 
-    train_path = next(t for t in _tasks(model_run) if t["stage"] == "train")["path"]
-    model = ReachabilityPredictor.from_checkpoint(train_path).model
+    train = next(t for t in _tasks(model_run) if t["stage"] == "train")
+    predictor = ReachabilityPredictor.from_checkpoint(train["path"])
     encoded = [_open(path) for _, path in sorted((t["scene"], t["path"]) for t in _tasks(data_run)
                                                    if t["stage"] == "encode" and _role(t) == split)[:max_scenes]]
     x = np.stack([np.asarray(e["x"][:]) for e in encoded])
     mask = np.stack([np.asarray(e["mask"][:]) for e in encoded])
-    if _open(train_path).attrs.get("blank_depth"):  # as evaluate scores a blanked model
+    if predictor.blank_depth:  # as evaluate scores a blanked model
         x[:, 0] = 0.0
-    p = predict_proba(model, None, x)
+    p = predict_proba(predictor.model, None, x)
     return np.concatenate([p[i][mask[i]] for i in range(len(encoded))])  # raster order = grasps order
 
 

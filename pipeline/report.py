@@ -7,6 +7,7 @@ published figures, kept here for comparison."""
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import sys
@@ -73,14 +74,18 @@ def _open(path: str):
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
-def _conf_value(relative: str, dotted: str):
-    """A default from the project's conf/ tree (`relative` yaml file, `dotted` key); None where absent."""
+@functools.lru_cache(maxsize=None)
+def _conf_file(relative: str) -> dict:
+    """A yaml file of the project's conf/ tree, parsed once per process ({} where absent)."""
     import yaml
 
     path = CONF / relative
-    if not path.is_file():
-        return None
-    value = yaml.safe_load(path.read_text()) or {}
+    return (yaml.safe_load(path.read_text()) or {}) if path.is_file() else {}
+
+
+def _conf_value(relative: str, dotted: str):
+    """A default from the project's conf/ tree (`relative` yaml file, `dotted` key); None where absent."""
+    value = _conf_file(relative)
     for part in dotted.split("."):
         if not isinstance(value, dict) or part not in value:
             return None
@@ -636,11 +641,14 @@ GOALS = (
 NO_THRESHOLD = "no threshold"  # a calibration whose validation scenes reach no threshold: the goal is not met
 
 
-def _points(a, b=None):
-    """100 a, or 100 (a - b) where b is given; None where a is missing."""
-    if a is None:
-        return None
-    return 100 * (a - b) if b is not None else 100 * a
+def _points(a):
+    """A fraction in points; None where it is missing."""
+    return None if a is None else 100 * a
+
+
+def _lead(a, b):
+    """a - b in points; None where either is missing (a baseline without a run, say)."""
+    return None if a is None or b is None else 100 * (a - b)
 
 
 def _goal_met(value, target: float, strict: bool) -> bool | None:
@@ -657,13 +665,12 @@ def _goal_values(r: dict, rows: list[dict]) -> list[tuple | None]:
     m, dep = r["metrics"], _dependent(r) or {}
     cf, blind = find_variant(rows, r, _baseline_variant(r, "context_free")), find_variant(rows, r, "blind")
     cf_acc = cf["metrics"]["accuracy"] if cf else None
-    cf_dep = (_dependent(cf) or {}).get("accuracy") if cf else None
+    cf_dep = (_dependent(cf) or {}).get("accuracy")
     dep_acc = dep.get("accuracy")
-    lead_all = _points(m["accuracy"], cf_acc) if cf else None
-    lead_dep = _points(dep_acc, cf_dep) if cf_dep is not None and dep_acc is not None else None
+    lead_all, lead_dep = _lead(m["accuracy"], cf_acc), _lead(dep_acc, cf_dep)
     base = r.get("base", r["experiment"])
     out = [(lead_all, lead_dep)]
-    out.append((_points(m["accuracy"], blind["metrics"]["accuracy"]) if blind else None, lead_all)
+    out.append((_lead(m["accuracy"], blind["metrics"]["accuracy"] if blind else None), lead_all)
                if base.startswith("varied_") else None)
     out.append((_points(dep_acc), lead_dep) if (dep.get("n_proposals") or 0) >= GOAL_SD_MIN else None)
     cal = m.get("calibrated") or {}
@@ -672,8 +679,7 @@ def _goal_values(r: dict, rows: list[dict]) -> list[tuple | None]:
     else:
         out.append(None)
     majority = (m.get("majority") or {}).get("accuracy")
-    out.append((_points(m["accuracy"], majority) if majority is not None else None, _points(m.get("recall")))
-               if base == "tabletop_3dnet" else None)
+    out.append((_lead(m["accuracy"], majority), _points(m.get("recall"))) if base == "tabletop_3dnet" else None)
     return out
 
 
@@ -871,8 +877,7 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
             f"{GOAL_SD_MIN} scene-dependent test proposals, 85% accuracy on them and a context gain of 25 points; "
             "a calibrated threshold (target 0.95, chosen on validation scenes of unseen objects) reaches 0.93 "
             "test safety (\"no threshold\": none reaches the target on the validation scenes, not met); "
-            "tabletop_3dnet clears "
-            "its majority class by 10 points with a recall of 50%. \"-\": the goal does not apply; n/a: a run it "
+            "tabletop_3dnet clears its majority class by 10 points with a recall of 50%. \"-\": the goal does not apply; n/a: a run it "
             "needs (a baseline trained alike) is missing. What was tried where a goal is not met (width, "
             "resolution, scenes, epochs, loss weighting, schedules, weight averaging and decay, corpus size, "
             "input channels), what the learning curve predicts and which setting should reach it on a GPU "
