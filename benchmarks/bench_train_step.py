@@ -27,7 +27,6 @@ faults per step, a sign of the allocator handing memory back to the kernel and f
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import platform

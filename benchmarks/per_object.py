@@ -62,6 +62,7 @@ def seen_objects(run: str) -> set[str]:
 
 def predict_on(model_run: str, data_run: str, split: str = "test", max_scenes: int | None = None) -> np.ndarray:
     """`model_run`'s trained model on `data_run`'s `split` scenes: p per proposal, in split_proposals' order."""
+    from components.learn.encode import blank_depth_channel
     from components.learn.predictor import ReachabilityPredictor
     from components.learn.train import predict_proba
 
@@ -72,7 +73,7 @@ def predict_on(model_run: str, data_run: str, split: str = "test", max_scenes: i
     x = np.stack([np.asarray(e["x"][:]) for e in encoded])
     mask = np.stack([np.asarray(e["mask"][:]) for e in encoded])
     if predictor.blank_depth:  # as evaluate scores a blanked model
-        x[:, 0] = 0.0
+        blank_depth_channel(x)
     p = predict_proba(predictor.model, None, x)
     return np.concatenate([p[i][mask[i]] for i in range(len(encoded))])  # raster order = grasps order
 

@@ -454,15 +454,16 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     not change the weights: validation draws no randomness, so the weights are those trained without it.
     A checkpoint after every epoch sits in the task's work folder: a killed run's successor resumes there.
     `checkpoint` holds the weights as a safetensors file (its header also holds the model config)."""
+    from components.learn.encode import blank_depth_channel
     from components.learn.train import state_dict_to_bytes, train_fcn
 
     x, y, mask = _stack(inputs, "encode@train/")
     val = _stack(inputs, "encode@val/") if any(n.startswith("encode@val/") for n in inputs) else None
     blank_depth = bool(params["model"].get("blank_depth", False))
     if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
-        x[:, 0] = 0.0
+        blank_depth_channel(x)
         if val is not None:
-            val[0][:, 0] = 0.0
+            blank_depth_channel(val[0])
     # The seed follows the training set's keys and the experiment seed, nothing global. `+train.replicate=N`
     # (absent from the config, so default keys stay) retrains the same data from another initialisation and
     # batch order: the run-to-run spread of a row.
@@ -520,6 +521,7 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.breakdown import proposal_breakdown
     from components.evaluate.metrics import binary_metrics
     from components.evaluate.ranking import accuracy_threshold, auroc, average_precision, calibrate_threshold
+    from components.learn.encode import blank_depth_channel
     from components.learn.train import load_state_dict_bytes, predict_proba
 
     cfg = params["evaluate"]
@@ -529,7 +531,7 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     def predict(prefix: str):
         x, y, mask = _stack(inputs, prefix)
         if trained.attrs.get("blank_depth"):
-            x[:, 0] = 0.0
+            blank_depth_channel(x)
         return predict_proba(state, trained.attrs["model"], x, device=ctx.device), y, mask
 
     p, y, mask = predict("encode@test/")

@@ -33,6 +33,15 @@ class EncodedScene:
     mask: np.ndarray  # [H, W] bool, True at proposal pixels (where y is a real label)
 
 
+def blank_depth_channel(x: np.ndarray) -> np.ndarray:
+    """Zero the depth channel of encoded images x [..., 8, H, W] in place and return x: the input of the
+    depth-blanked baseline (`model.blank_depth`), the same in training, evaluation and deployment."""
+    if x.ndim < 3 or x.shape[-3] != N_CHANNELS:
+        raise ValueError(f"encoded images must have shape [..., {N_CHANNELS}, H, W], got {x.shape}")
+    x[..., CH_DEPTH, :, :] = 0.0
+    return x
+
+
 def _as_array(name: str, a, dtype, shape: tuple) -> np.ndarray:
     """Check a per-proposal array's shape (None = any size on that axis) and cast it."""
     arr = np.asarray(a)

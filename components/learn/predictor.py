@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from components.learn.encode import CH_DEPTH, encode_scene
+from components.learn.encode import blank_depth_channel, encode_scene
 from components.learn.train import build_model, load_state_dict_bytes
 
 PROPOSAL_COLUMNS = ("u", "v", "theta", "sigma", "nx", "ny", "nz")
@@ -80,7 +80,7 @@ class ReachabilityPredictor:
         encoded = encode_scene(depth, proposals.uv, proposals.theta, proposals.sigma, proposals.normal,
                                np.zeros(len(proposals), dtype=bool))
         if self.blank_depth:  # as the train and evaluate stages feed a depth-blanked baseline
-            encoded.x[CH_DEPTH] = 0.0
+            blank_depth_channel(encoded.x)
         with torch.no_grad():
             x = torch.from_numpy(encoded.x[None]).to(self.device)
             p = torch.sigmoid(self.model(x)[0, 0]).cpu().numpy()

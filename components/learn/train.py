@@ -1,7 +1,6 @@
 """Train the reachability FCN on in-memory encoded scenes, serialise weights, and predict probabilities."""
 from __future__ import annotations
 
-import dataclasses
 import io
 import logging
 import os
@@ -17,7 +16,7 @@ import torch
 from lightning.pytorch.loggers import CSVLogger
 from torch import nn
 
-from components.learn.fcn import VGG16FCN, build_model  # noqa: F401  (build_model: re-exported for the predictor)
+from components.learn.fcn import build_model  # noqa: F401  (re-exported for the predictor)
 from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
 from components.learn.params import BEST_METRICS, TrainParams  # noqa: F401  (BEST_METRICS: re-exported)
 

@@ -86,3 +86,18 @@ def test_invalid_inputs_raise(change, message):
     change(args)
     with pytest.raises(ValueError, match=message):
         encode_scene(**args)
+
+
+def test_blank_depth_channel_zeroes_depth_only_for_one_image_and_a_batch():
+    from components.learn.encode import blank_depth_channel
+
+    rng = np.random.default_rng(0)
+    for shape in ((8, 3, 4), (2, 8, 3, 4)):
+        x = rng.uniform(0.1, 1.0, size=shape).astype(np.float32)
+        before = x.copy()
+        out = blank_depth_channel(x)
+        assert out is x  # in place
+        assert np.all(x[..., 0, :, :] == 0.0)
+        np.testing.assert_array_equal(x[..., 1:, :, :], before[..., 1:, :, :])
+    with pytest.raises(ValueError, match=r"\[\.\.\., 8, H, W\]"):
+        blank_depth_channel(np.zeros((7, 3, 4), np.float32))
