@@ -213,3 +213,27 @@ def test_goal_table_says_which_goal_each_row_meets():
     # the new-protocol goals do not apply to the seed's protocol
     mugs = _variant_row("fcn_pixel", 0.9, 0.7)
     assert goal_table([mugs])[0][2].split("|")[6].strip() == "-"
+
+
+def test_learning_curve_projects_the_image_gain_from_its_largest_sizes():
+    from pipeline.report import image_gain_trends, learning_curves
+
+    rows = []
+    # tuned gains +2 at 300, +4 at 600, +6 at 1200, +8 at 2400: 2 points per doubling, +10 at 4800 scenes
+    for n, full, blind in ((150, 0.70, 0.71), (300, 0.72, 0.70), (600, 0.76, 0.72), (1200, 0.80, 0.74),
+                           (2400, 0.83, 0.75)):
+        f, b = _row("varied_tabletop", train=n), _row("varied_tabletop_blind", train=n, blank_depth=True)
+        f["metrics"]["tuned"], b["metrics"]["tuned"] = {"test_accuracy": full}, {"test_accuracy": blind}
+        rows += [f, b]
+    (line,) = image_gain_trends(learning_curves(rows))
+    assert "150: -1.0, 300: +2.0, 600: +4.0, 1200: +6.0, 2400: +8.0" in line
+    assert "over 600, 1200, 2400 it grows +2.0 points per doubling" in line
+    assert "reaches +10 at about 4,800 training scenes" in line
+    # a gain that shrinks with the data predicts nothing
+    for r in rows:
+        if r["blank_depth"] and r["scenes"]["train"] == 2400:
+            r["metrics"]["tuned"]["test_accuracy"] = 0.80
+    (line,) = image_gain_trends(learning_curves(rows))
+    assert "does not grow there" in line
+    # without a blanked twin at three sizes there is no trend
+    assert image_gain_trends(learning_curves([r for r in rows if not r["blank_depth"] or r["scenes"]["train"] < 600])) == []
