@@ -96,7 +96,7 @@ def _conf_value(relative: str, dotted: str):
 def training_settings(config: dict) -> str:
     """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha and
     weight decay of conf/config.yaml, the corpus's own instances a class; a constant rate and no weight
-    average, which are absent there), as a short label; rows pair with baselines of the same settings only
+    average and no reason loss, which are absent there), as a short label; rows pair with baselines of the same settings only
     ("" for the defaults)."""
     parts = []
     train = config.get("train") or {}
@@ -111,6 +111,9 @@ def training_settings(config: dict) -> str:
     ema = train.get("ema_decay", 0.0)
     if ema:
         parts.append(f"weight average {ema}")
+    reason_weight = train.get("reason_weight", 0.0)
+    if reason_weight:
+        parts.append(f"reason loss {reason_weight:g}")
     default_weight_decay = _conf_value("config.yaml", "train.weight_decay")
     weight_decay = train.get("weight_decay", default_weight_decay)
     if weight_decay != default_weight_decay:

@@ -446,7 +446,25 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
         "seed": seed, "num_threads": num_threads})
 
 
+def _reads_reasons(params: dict) -> bool:
+    """optional_inputs predicate: does training take the label reasons (`+train.reason_weight` > 0)?"""
+    return bool((params.get("train") or {}).get("reason_weight", 0))
+
+
+def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
+    """[N, H, W] uint8: each training scene's plan_check reason at its proposals' pixels (0 elsewhere), the
+    scenes in _stack's order."""
+    names = sorted(n for n in inputs if n.startswith("encode@train/"))
+    out = np.zeros((len(names), *shape), dtype=np.uint8)
+    for i, name in enumerate(names):
+        position = name.split("/", 1)[1]
+        uv = np.asarray(inputs[f"grasps@train/{position}"]["uv"], dtype=np.int64)
+        out[i, uv[:, 1], uv[:, 0]] = np.asarray(inputs[f"plan_check@train/{position}"]["reason"], dtype=np.uint8)
+    return out
+
+
 @register("train", "3", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
+          optional_inputs={"grasps@train": _reads_reasons, "plan_check@train": _reads_reasons},
           per_item=False, resumable=True,
           dims={"checkpoint": ("byte",), "history/*": ("epoch",)})
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
@@ -477,9 +495,11 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     keep_best = keep_best_metric(params["train"], has_val=val is not None)
     # `+train.patience=N` (with keep_best): stop once N epochs in a row bring no better validation metric
     patience = patience_epochs(params["train"], keep_best)
+    # `+train.reason_weight=W` (absent by default): an auxiliary head learns each proposal's label reason
+    reasons = _reason_images(inputs, y.shape[1:]) if train_params.reason_weight > 0 else None
     result = train_fcn(x, y, mask, train_params, log_dir=ctx.log_dir, device=ctx.device, val=val,
                        resume_dir=ctx.work_dir, keep_best=keep_best is not None, best_metric=keep_best or "val_loss",
-                       patience=patience)
+                       patience=patience, reasons=reasons)
     blob = np.frombuffer(state_dict_to_bytes(result.state_dict, {"model_config": canonical_json(result.model_config)}),
                          dtype=np.uint8)
     history = {k: np.asarray([row[k] for row in result.history], dtype=np.float64)

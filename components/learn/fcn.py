@@ -46,6 +46,13 @@ five pools from few labels. The scans run in all four directions, so no camera p
 idea of the Inside-Outside Net's four directional recurrent passes, Bell et al. 2016, with a max in place
 of the recurrence). On the stride-4 grid they cost ~1/16 of full-resolution scans.
 
+reason_classes C > 0 (both, on proposal pixels): an auxiliary head beside the reachability head, trained to
+name each proposal's label reason (reachable, no IK solution, gripper in collision, path in collision;
+`+train.reason_weight`). It reads what the reachability head reads and sends its gradient into the shared
+layers only: "unreachable" lumps three causes, of which only the path collision is decided by the rest of
+the scene, and the binary label alone never says which cause it was. `forward(x)` still returns the
+reachability logits alone; `forward(x, with_reasons=True)` adds the reason logits of the proposal pixels.
+
 point_features (both): two channels appended to the input, (u' - 1/2) d and (v' - 1/2) d from the depth d
 (channel 0) and the pixel channels u', v' (1, 2: (u + 0.5) / W, (v + 0.5) / H). With the principal point
 at the image centre, a pixel's camera-frame point is linear in (those two, d), so the first layer can
@@ -83,7 +90,8 @@ class VGG16FCN(nn.Module):
 
     def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
                  pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3,
-                 point_features: bool = False, scan_channels: int = 0, scan_spread: int = 1):
+                 point_features: bool = False, scan_channels: int = 0, scan_spread: int = 1,
+                 reason_classes: int = 0):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
@@ -106,6 +114,7 @@ class VGG16FCN(nn.Module):
             raise ValueError(f"scan_channels and scan_spread must be >= 0, got {scan_channels}, {scan_spread}")
         if self.scan_channels and not (self.pixel_path and self.proposal_pixels):
             raise ValueError("scan_channels > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
+        self.reason_classes = _check_reason_classes(reason_classes, self.proposal_pixels)
         features = self.in_channels + (2 if self.point_features else 0)
         if self.proposal_pixels and not self.pixel_path:
             raise ValueError("proposal_pixels needs pixel_path=True")
@@ -152,6 +161,10 @@ class VGG16FCN(nn.Module):
             self.head = nn.Sequential(nn.Conv2d(h + k, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
                                       nn.Conv2d(h, 1, 1))
         self._init_weights()
+        if self.reason_classes:  # built after the other weights are drawn: those stay as without it
+            h, joined = self.pixel_hidden, self.pixel_hidden + k + 5 * self.scan_channels
+            self.reason_head = nn.Sequential(nn.Linear(joined, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h),
+                                             nn.Linear(h, self.reason_classes))
 
     def _init_weights(self) -> None:
         for module in self.modules():
@@ -176,7 +189,11 @@ class VGG16FCN(nn.Module):
             config.update(scan_channels=self.scan_channels, scan_spread=self.scan_spread)
         return {**config, **input_options_config(self)}
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, with_reasons: bool = False):
+        """Logits [B, 1, H, W]; with_reasons: (logits, reason logits [P, C] of the P proposal pixels in
+        mask order or None where a training batch has fewer than 2, proposal mask [B, H, W])."""
+        if with_reasons and not self.reason_classes:
+            raise ValueError("with_reasons=True needs a model built with reason_classes > 0")
         h, w = x.shape[-2:]
         x = prepared_input(self, x)  # [B, C (+ 2), H, W]
         raw = x
@@ -208,8 +225,10 @@ class VGG16FCN(nn.Module):
             context = _gather(score, mask)  # [P, K]
             if scans is not None:  # each proposal pixel reads its cell
                 context = torch.cat([context, _gather(_cells_to_pixels(scans, SCAN_STRIDE, h, w), mask)], dim=1)
-            return _scatter(lambda: self.head(torch.cat([self.pixel(rows), context], dim=1)), mask, rows, self.training,
-                            anchor=score)
+            joined = lambda: torch.cat([self.pixel(rows), context], dim=1)  # noqa: E731  [P, hidden + K (+ 5S)]
+            if not with_reasons:
+                return _scatter(lambda: self.head(joined()), mask, rows, self.training, anchor=score)
+            return _with_reasons(joined, self.head, self.reason_head, mask, rows, self.training, anchor=score)
         if pixel is None:
             return score  # [B, 1, H, W]
         return self.head(torch.cat([pixel, score], dim=1))  # [B, 1, H, W]
@@ -221,7 +240,7 @@ class PixelMLP(nn.Module):
     conv -> ReLU -> BatchNorm pattern."""
 
     def __init__(self, in_channels: int = 8, hidden: int = 128, layers: int = 3, proposal_pixels: bool = False,
-                 proposal_channel: int = 3, point_features: bool = False):
+                 proposal_channel: int = 3, point_features: bool = False, reason_classes: int = 0):
         super().__init__()
         if in_channels < 1 or hidden < 1 or layers < 1:
             raise ValueError(f"in_channels, hidden and layers must be >= 1, got {in_channels}, {hidden}, {layers}")
@@ -231,9 +250,12 @@ class PixelMLP(nn.Module):
         features = self.in_channels + (2 if self.point_features else 0)
         if not 0 <= self.proposal_channel < self.in_channels:
             raise ValueError(f"proposal_channel must index an input channel, got {proposal_channel}")
+        self.reason_classes = _check_reason_classes(reason_classes, self.proposal_pixels)
         if self.proposal_pixels:  # the same MLP as Linear layers over the gathered proposal pixels
             self.mlp = nn.Sequential(proposal_mlp(features, self.hidden, self.layers),
                                      nn.Linear(self.hidden, 1))
+            if self.reason_classes:  # its own last layer on the shared hidden layers
+                self.reason_out = nn.Linear(self.hidden, self.reason_classes)
             return
         self.input_norm = nn.BatchNorm2d(features)
         body: list[nn.Module] = []
@@ -252,13 +274,41 @@ class PixelMLP(nn.Module):
         config = {"arch": "pixel_mlp", "in_channels": self.in_channels, "hidden": self.hidden, "layers": self.layers}
         return {**config, **input_options_config(self)}
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, with_reasons: bool = False):
+        """As VGG16FCN.forward."""
+        if with_reasons and not self.reason_classes:
+            raise ValueError("with_reasons=True needs a model built with reason_classes > 0")
         x = prepared_input(self, x)  # [B, C (+ 2), H, W]
         if self.proposal_pixels:
             mask = x[:, self.proposal_channel] >= 0  # [B, H, W]
             rows = _gather(x, mask)  # [P, C]
-            return _scatter(lambda: self.mlp(rows), mask, rows, self.training, anchor=self.mlp[-1].bias)
+            if not with_reasons:
+                return _scatter(lambda: self.mlp(rows), mask, rows, self.training, anchor=self.mlp[-1].bias)
+            return _with_reasons(lambda: self.mlp[0](rows), self.mlp[1], self.reason_out, mask, rows, self.training,
+                                 anchor=self.mlp[-1].bias)
         return self.out(self.body(self.input_norm(x)))  # [B, 1, H, W]
+
+
+def _check_reason_classes(reason_classes: int, proposal_pixels: bool) -> int:
+    if isinstance(reason_classes, bool) or int(reason_classes) != reason_classes or reason_classes < 0:
+        raise ValueError(f"reason_classes must be an integer >= 0, got {reason_classes!r}")
+    if reason_classes and not proposal_pixels:
+        raise ValueError("reason_classes > 0 needs proposal_pixels=True (the reason head reads proposal pixels)")
+    return int(reason_classes)
+
+
+def _with_reasons(features_fn, head, reason_head, mask: Tensor, rows: Tensor, training: bool, anchor: Tensor):
+    """(logits [B, 1, H, W], reason logits [P, C] or None, mask): both heads on the same features, computed
+    once; None where _scatter leaves a training batch at 0 (fewer than 2 proposals for the BatchNorms)."""
+    shared = {}
+
+    def logits_fn():
+        shared["features"] = features_fn()
+        return head(shared["features"])
+
+    logits = _scatter(logits_fn, mask, rows, training, anchor)
+    reasons = reason_head(shared["features"]) if "features" in shared else None
+    return logits, reasons, mask
 
 
 def input_options_config(model) -> dict:
@@ -268,6 +318,8 @@ def input_options_config(model) -> dict:
         config.update(proposal_pixels=True, proposal_channel=model.proposal_channel)
     if model.point_features:
         config["point_features"] = True
+    if model.reason_classes:
+        config["reason_classes"] = model.reason_classes
     return config
 
 

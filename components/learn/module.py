@@ -82,14 +82,16 @@ class SceneDataModule(L.LightningDataModule):
     """In-memory scenes; the training set is reshuffled every epoch by a generator seeded with `seed`."""
 
     def __init__(self, x: np.ndarray, y: np.ndarray, mask: np.ndarray, batch_size: int, seed: int,
-                 val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None):
+                 val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, reasons: np.ndarray | None = None):
+        """reasons [N, H, W] uint8: the label reasons, a fourth tensor of every training batch (train_fcn checks it)."""
         super().__init__()
         check_scene_arrays(x, y, mask, "train")
         if val is not None:
             check_scene_arrays(*val, name="val")
         self.batch_size = int(batch_size)
         self.seed = int(seed)
-        self.train_set = TensorDataset(_tensor(x), _tensor(y), _tensor(mask))
+        extra = () if reasons is None else (_tensor(reasons),)
+        self.train_set = TensorDataset(_tensor(x), _tensor(y), _tensor(mask), *extra)
         self.val_set = None if val is None else TensorDataset(*(_tensor(a) for a in val))
 
     def train_dataloader(self) -> DataLoader:
@@ -113,7 +115,7 @@ class ReachabilityModule(L.LightningModule):
 
     def __init__(self, model_config: dict, lr: float, momentum: float, weight_decay: float, alpha: float,
                  gamma: float, targeted: bool, channels_last: bool = False, lr_schedule: str = "constant",
-                 max_epochs: int = 1, ema_decay: float = 0.0):
+                 max_epochs: int = 1, ema_decay: float = 0.0, reason_weight: float = 0.0):
         super().__init__()
         self.save_hyperparameters()  # written to the CSV logger's hparams.yaml
         self.model = build_model(model_config)
@@ -172,10 +174,20 @@ class ReachabilityModule(L.LightningModule):
                                   mask=mask if hp.targeted else None)
 
     def training_step(self, batch, batch_idx: int) -> Tensor:
-        x, y, mask = batch  # [B, 8, H, W] float32, [B, H, W] uint8, [B, H, W] bool
+        x, y, mask = batch[:3]  # [B, 8, H, W] float32, [B, H, W] uint8, [B, H, W] bool (+ reasons [B, H, W] uint8)
+        x = x.contiguous(memory_format=self.memory_format)
+        reason_weight = float(self.hparams.get("reason_weight", 0.0))
+        if reason_weight > 0:
+            logits, reason_logits, proposals = self.model(x, with_reasons=True)
+        else:
+            logits, reason_logits = self.model(x), None
         # .float(): under bf16 autocast the loss is still taken in fp32 (a no-op at 32-bit precision)
-        logits = self.model(x.contiguous(memory_format=self.memory_format))[:, 0].float()  # [B, H, W]
+        logits = logits[:, 0].float()  # [B, H, W]
         loss = self._loss(logits, y, mask)
+        if reason_logits is not None:  # the proposals in the model's mask order, as its reason logits
+            reason_loss = torch.nn.functional.cross_entropy(reason_logits.float(), batch[3][proposals].long())
+            self.log("train_reason_loss", reason_loss, on_step=True, on_epoch=True, batch_size=x.shape[0])
+            loss = loss + reason_weight * reason_loss
         n = x.shape[0]
         self.log("train_loss", loss, on_step=True, on_epoch=True, batch_size=n)
         self._train_loss_sum += float(loss.detach()) * n

@@ -10,6 +10,7 @@ from components.params import params_from_dict
 ARCHITECTURES = ("vgg16_fcn", "pixel_mlp")
 LR_SCHEDULES = ("constant", "cosine")  # cosine: lr * (1 + cos(pi * epoch / max_epochs)) / 2, per epoch
 PRECISIONS = ("32", "bf16")  # training arithmetic: fp32, or bfloat16 autocast (AMX / AVX512-BF16 CPUs, recent GPUs)
+REASON_CLASSES = 4  # the label reasons of plan_check: 0 reachable, 1 no IK, 2 gripper in collision, 3 path
 BEST_METRICS = ("val_loss", "val_accuracy", "val_safety", "val_recall")  # the loss lowest, the others highest
 
 
@@ -47,6 +48,9 @@ class TrainParams:
     # > 0: an exponential moving average of the weights (and BatchNorm statistics), updated after every
     # step with decay min(ema_decay, (1 + t) / (10 + t)); validation and the returned weights are the average's
     ema_decay: float = 0.0
+    # > 0: an auxiliary loss, this weight times the cross-entropy of a second head that names each training
+    # proposal's label reason (REASON_CLASSES: reachable, no IK, gripper, path); it needs the reasons
+    reason_weight: float = 0.0
 
     def __post_init__(self):
         if not self.width > 0:
@@ -66,6 +70,10 @@ class TrainParams:
             raise ValueError(f"gamma must be >= 0, got {self.gamma}")
         if not 0 <= self.ema_decay < 1:
             raise ValueError(f"train.ema_decay must be in [0, 1) (0 = off), got {self.ema_decay}")
+        if not self.reason_weight >= 0:
+            raise ValueError(f"train.reason_weight must be >= 0 (0 = off), got {self.reason_weight}")
+        if self.reason_weight > 0 and not self.proposal_pixels:
+            raise ValueError("train.reason_weight > 0 needs model.proposal_pixels=true (model=fcn_pixel or pixel_mlp)")
         if self.num_threads is not None and self.num_threads < 1:
             raise ValueError(f"num_threads must be >= 1 or None, got {self.num_threads}")
         if self.scan_channels < 0 or self.scan_spread < 0:

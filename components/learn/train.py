@@ -18,7 +18,7 @@ from torch import nn
 
 from components.learn.fcn import build_model  # noqa: F401  (re-exported for the predictor)
 from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
-from components.learn.params import BEST_METRICS, TrainParams  # noqa: F401  (BEST_METRICS: re-exported)
+from components.learn.params import BEST_METRICS, REASON_CLASSES, TrainParams  # noqa: F401  (BEST_METRICS: re-exported)
 
 DEVICES = ("cpu", "cuda")
 log = logging.getLogger("components.learn.train")
@@ -157,6 +157,8 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
             config["proposal_pixels"] = True
         if params.point_features:
             config["point_features"] = True
+        if params.reason_weight > 0:
+            config["reason_classes"] = REASON_CLASSES
         return config
     config = {"in_channels": in_channels, "width": float(params.width)}
     if params.pixel_path:
@@ -167,13 +169,16 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
             config.update(scan_channels=params.scan_channels, scan_spread=params.scan_spread)
     if params.point_features:
         config["point_features"] = True
+    if params.reason_weight > 0:
+        config["reason_classes"] = REASON_CLASSES
     return config
 
 
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
               val: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, device: str = "cpu",
               keep_best: bool = False, best_metric: str = "val_loss",
-              resume_dir: str | os.PathLike | None = None, patience: int | None = None) -> TrainResult:
+              resume_dir: str | os.PathLike | None = None, patience: int | None = None,
+              reasons: np.ndarray | None = None) -> TrainResult:
     """Train a fresh VGG16FCN on scenes x [N, 8, H, W] float32, y [N, H, W] uint8, mask [N, H, W] bool.
 
     Deterministic: the same inputs, params and device give bit-identical weights on CPU (weights drawn after
@@ -191,6 +196,10 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     the last epoch's, and say which in `best_epoch`. The best weights are a copy kept in memory, not a
     checkpoint file. patience (needs keep_best): stop after this many epochs in a row without a better
     `best_metric` (early stopping: the epochs after the best one only confirm it).
+
+    reasons [N, H, W] uint8 (needed where params.reason_weight > 0, ignored otherwise): each training proposal
+    pixel's label reason (0 reachable, 1 no IK, 2 gripper, 3 path; any value off the proposals), the target
+    of the auxiliary reason head.
     """
     if not isinstance(params, TrainParams):
         raise TypeError(f"params must be a TrainParams, got {type(params).__name__}")
@@ -205,6 +214,14 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         raise ValueError(f"patience must be an integer >= 1 and needs keep_best=True, got {patience!r}")
     if best_metric not in BEST_METRICS:
         raise ValueError(f"best_metric must be one of {BEST_METRICS}, got {best_metric!r}")
+    if params.reason_weight > 0:
+        if not isinstance(reasons, np.ndarray) or reasons.shape != y.shape or reasons.dtype != np.uint8:
+            raise ValueError(f"train.reason_weight > 0 needs reasons, a uint8 array of shape {y.shape}, got "
+                             f"{getattr(reasons, 'dtype', type(reasons).__name__)} {getattr(reasons, 'shape', '')}")
+        if reasons[mask].size and int(reasons[mask].max()) >= REASON_CLASSES:
+            raise ValueError(f"reasons at proposal pixels must be < {REASON_CLASSES}, got {int(reasons[mask].max())}")
+    else:
+        reasons = None
     model_config = model_config_for(params, int(x.shape[1]))
     log_dir = os.fspath(log_dir)
     os.makedirs(log_dir, exist_ok=True)
@@ -216,10 +233,11 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
                                     targeted=params.targeted, channels_last=parse_device(device)[0] == "cpu",
                                     **({"lr_schedule": params.lr_schedule, "max_epochs": params.max_epochs}
                                        if params.lr_schedule != "constant" else {}),
-                                    **({"ema_decay": params.ema_decay} if params.ema_decay > 0 else {}))
+                                    **({"ema_decay": params.ema_decay} if params.ema_decay > 0 else {}),
+                                    **({"reason_weight": params.reason_weight} if reasons is not None else {}))
         module.keep_best = best_metric if keep_best else None
         module.patience = patience
-        data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val)
+        data = SceneDataModule(x, y, mask, batch_size=params.batch_size, seed=params.seed, val=val, reasons=reasons)
         logger = CSVLogger(save_dir=log_dir, name="", version="")
         accelerator, devices = _lightning_devices(device)
         trainer = L.Trainer(accelerator=accelerator, devices=devices, max_epochs=params.max_epochs, deterministic=True,

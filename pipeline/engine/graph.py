@@ -99,7 +99,7 @@ def build_tasks(registry: Registry, config: dict, items: list[Item], aggregate_l
     for stage in aggregates:
         params = stage_params(stage, config)
         inputs = {}
-        for name in stage.inputs:
+        for name in stage.active_inputs(params):
             if "@" in name:
                 source, group = name.split("@")
                 for item in by_group.get(group, []):

@@ -133,10 +133,10 @@ class Registry:
 
         Per-item stages name other per-item stages as inputs (of the same item). Aggregate stages
         (per_item=False) name `"<stage>@<group>"` for the artifacts of a per-item stage over one group of
-        items, or another aggregate stage. `optional_inputs` {name: predicate(params) -> bool} (per-item
-        stages): an input that a task has only where the predicate holds for its params; it then enters the
-        task's key like any input, and it may name a stage registered later (tasks are ordered by their
-        dependencies). `imports`: modules the function imports lazily, preloaded by every worker before its
+        items, or another aggregate stage. `optional_inputs` {name: predicate(params) -> bool}: an input that a
+        task has only where the predicate holds for its params; it then enters the task's key like any input
+        (a setting that is off leaves the key alone), and a per-item stage's may name a stage registered later
+        (tasks are ordered by their dependencies). `imports`: modules the function imports lazily, preloaded by every worker before its
         first task (see `preload`). `groups` (per-item stages): the item groups the stage runs for; None
         runs it for every item. `resumable`: the task gets a work folder (RunContext.work_dir) that survives
         a killed run and goes once its artifact is written. `dims`: {array path pattern (fnmatch): dimension
@@ -147,8 +147,8 @@ class Registry:
         def wrap(fn):
             if name in self._stages:
                 raise ValueError(f"stage {name!r} registered twice")
-            if (optional_inputs or groups is not None) and not per_item:
-                raise ValueError(f"stage {name!r}: optional inputs and groups are for per-item stages")
+            if groups is not None and not per_item:
+                raise ValueError(f"stage {name!r}: groups are for per-item stages")
             self._stages[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_item,
                                        tuple((optional_inputs or {}).items()), tuple(imports),
                                        None if groups is None else tuple(groups), bool(resumable),

@@ -149,3 +149,13 @@ def test_train_keep_best_retrains_only_and_bad_values_are_named():
         validate_config(compose_config(["+experiment=smoke", "+train.patience=3"]))
     with pytest.raises(Exception, match="train.patience must be an integer >= 1"):
         validate_config(compose_config(["+experiment=smoke", "+train.keep_best=val_loss", "+train.patience=0"]))
+
+
+def test_the_reason_loss_gives_train_the_label_reasons_and_touches_train_and_evaluate_only(base):
+    tasks = build_tasks(compose_config(["+experiment=smoke", "+train.reason_weight=0.1"]))
+    (train,) = [t for t in tasks if t.stage == "train"]
+    read = {name.split("/")[0] for name in train.inputs}
+    assert read == {"encode@train", "encode@val", "grasps@train", "plan_check@train"}
+    assert _changed(base, _keys(["+train.reason_weight=0.1"])) == ["evaluate", "train"]
+    (default,) = [t for t in build_tasks(compose_config(["+experiment=smoke"])) if t.stage == "train"]
+    assert {name.split("/")[0] for name in default.inputs} == {"encode@train", "encode@val"}

@@ -170,6 +170,7 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "cosine"}}) == \
         "loss.alpha=0.5, lr cosine"
     assert training_settings({"train": {"ema_decay": 0.999}}) == "weight average 0.999"
+    assert training_settings({"train": {"reason_weight": 0.1}}) == "reason loss 0.1"
     assert training_settings({"train": {"weight_decay": 0.0005},
                               "corpus": {"name": "mugs_bowls", "instances_per_class": 200}}) == \
         "weight decay 0.0005, 200 instances a class"

@@ -343,3 +343,55 @@ def test_a_resumed_fit_with_a_weight_average_gives_the_weights_of_one_never_stop
     resumed = train_fcn(*scenes, params(3), tmp_path / "resumed", val=val_scenes, resume_dir=resume)
     assert state_dict_to_bytes(resumed.state_dict) == state_dict_to_bytes(straight.state_dict)
     assert resumed.history == straight.history
+
+
+def _reasons_of(y: np.ndarray, mask: np.ndarray, seed: int = 0) -> np.ndarray:
+    """Toy reasons: 0 where reachable, 1-3 at random where not (off the proposals: 0)."""
+    rng = np.random.default_rng(seed)
+    reasons = np.where(y == 1, 0, rng.integers(1, 4, size=y.shape)).astype(np.uint8)
+    return np.where(mask, reasons, 0).astype(np.uint8)
+
+
+@pytest.mark.parametrize("arch", ["vgg16_fcn", "pixel_mlp"])
+def test_the_reason_head_trains_beside_the_reachability_head_from_the_same_initial_weights(scenes, tmp_path, arch):
+    x, y, mask = scenes
+    common = dict(arch=arch, pixel_path=arch == "vgg16_fcn", proposal_pixels=True,
+                  context_channels=4 if arch == "vgg16_fcn" else 1, max_epochs=1)
+    with_reasons = train_fcn(x, y, mask, small_params(reason_weight=0.5, **common), tmp_path / "r",
+                             reasons=_reasons_of(y, mask))
+    assert with_reasons.model_config["reason_classes"] == 4
+    reason_keys = [k for k in with_reasons.state_dict if k.startswith(("reason_head.", "reason_out."))]
+    assert reason_keys
+    # the other weights are drawn as without the head: a paired comparison (same start, same batches)
+    torch.manual_seed(3)
+    plain_model = build_model({k: v for k, v in with_reasons.model_config.items() if k != "reason_classes"})
+    torch.manual_seed(3)
+    reason_model = build_model(with_reasons.model_config)
+    plain_state, reason_state = plain_model.state_dict(), reason_model.state_dict()
+    assert set(reason_state) - set(plain_state) == set(reason_keys)
+    for k, v in plain_state.items():
+        assert torch.equal(v, reason_state[k]), k
+    # the loss reached the shared layers: the trained weights differ from a run without it
+    plain = train_fcn(x, y, mask, small_params(**common), tmp_path / "p")
+    assert any(not np.array_equal(v, with_reasons.state_dict[k]) for k, v in plain.state_dict.items())
+    # prediction reads the reachability head alone
+    p = predict_proba(with_reasons.state_dict, with_reasons.model_config, x[:2])
+    assert p.shape == (2, H, W) and np.all((p >= 0) & (p <= 1))
+
+
+def test_the_reason_loss_needs_reasons_and_proposal_pixels(scenes, tmp_path):
+    x, y, mask = scenes
+    params = small_params(reason_weight=0.5, arch="pixel_mlp", proposal_pixels=True, max_epochs=1)
+    with pytest.raises(ValueError, match="needs reasons, a uint8 array"):
+        train_fcn(x, y, mask, params, tmp_path)
+    bad = _reasons_of(y, mask)
+    bad[mask] = 7
+    with pytest.raises(ValueError, match="must be < 4, got 7"):
+        train_fcn(x, y, mask, params, tmp_path, reasons=bad)
+    with pytest.raises(ValueError, match="train.reason_weight > 0 needs model.proposal_pixels=true"):
+        small_params(reason_weight=0.5)
+    with pytest.raises(ValueError, match="train.reason_weight must be >= 0"):
+        small_params(reason_weight=-1.0, proposal_pixels=True, pixel_path=True)
+    with pytest.raises(ValueError, match="with_reasons=True needs a model built with reason_classes"):
+        build_model({"arch": "pixel_mlp", "in_channels": 8, "proposal_pixels": True})(torch.zeros(1, 8, 4, 4),
+                                                                                       with_reasons=True)
