@@ -734,30 +734,35 @@ TREND_POINTS = 3  # the image-gain trend is fitted over a curve's largest sizes,
 IMAGE_GAIN_GOAL = 10.0  # points of accuracy (issue 10, new protocol)
 
 
-def image_gain_trends(curves: dict[tuple, list[dict]]) -> list[str]:
+def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = None) -> list[str]:
     """What the learning curve predicts: for each full model's curve with a blanked twin trained alike at
-    >= TREND_POINTS shared sizes, the image gain at the tuned threshold (full minus blanked, points) at each size,
-    a least-squares line in log2(training scenes) over the largest TREND_POINTS of them, and the size at which
-    that line reaches IMAGE_GAIN_GOAL. A projection from single runs: each point carries a replicate's spread."""
+    >= TREND_POINTS sizes, the image gain at the tuned threshold (full minus blanked, points) at each size (the
+    mean over the replicates of `rows` that have their own blanked twin), a least-squares line in
+    log2(training scenes) over the largest TREND_POINTS sizes, and the size at which that line reaches
+    IMAGE_GAIN_GOAL. A projection from few runs: each point carries a replicate's spread."""
+    rows = rows or []
     lines = []
     for key, curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1], VARIANTS.index(kv[0][2]))):
         base, noise, variant, network, *rest = key
-        if variant in ("blind",) or str(variant).startswith("context_free"):
+        if variant == "blind" or str(variant).startswith("context_free"):
             continue
-        twin = curves.get((base, noise, "blind", network, *rest))
-        if twin is None:
+        if (base, noise, "blind", network, *rest) not in curves:
             continue
-        full_at = {r["scenes"]["train"]: _tuned(r) for r in curve}
-        blind_at = {r["scenes"]["train"]: _tuned(r) for r in twin}
-        shared = sorted(n for n in full_at if full_at[n] is not None and blind_at.get(n) is not None)
+        gains, counts = {}, {}
+        for full in curve:
+            pairs = [(r, find_variant(rows + curves[(base, noise, "blind", network, *rest)], r, "blind"))
+                     for r in [full, *replicates_of(full, rows)]]
+            values = [100 * (_tuned(f) - _tuned(b)) for f, b in pairs
+                      if b is not None and _tuned(f) is not None and _tuned(b) is not None]
+            if values:
+                gains[full["scenes"]["train"]], counts[full["scenes"]["train"]] = float(np.mean(values)), len(values)
+        shared = sorted(gains)
         if len(shared) < TREND_POINTS:
             continue
-        gains = {n: 100 * (full_at[n] - blind_at[n]) for n in shared}
         fit = shared[-TREND_POINTS:]
-        x = np.log2(np.asarray(fit, dtype=np.float64))
-        y = np.asarray([gains[n] for n in fit])
-        slope, intercept = np.polyfit(x, y, 1)
-        listed = ", ".join(f"{n}: {gains[n]:+.1f}" for n in shared)
+        slope, intercept = np.polyfit(np.log2(np.asarray(fit, dtype=np.float64)), [gains[n] for n in fit], 1)
+        listed = ", ".join(f"{n}: {gains[n]:+.1f}" + (f" (mean of {counts[n]} replicates)" if counts[n] > 1 else "")
+                           for n in shared)
         if slope > 0:
             needed = 2 ** ((IMAGE_GAIN_GOAL - intercept) / slope)
             verdict = (f"the line reaches {IMAGE_GAIN_GOAL:+.0f} at about {needed:,.0f} training scenes"
@@ -766,7 +771,7 @@ def image_gain_trends(curves: dict[tuple, list[dict]]) -> list[str]:
             verdict = "the gain does not grow there: more scenes of this kind are not predicted to reach the goal"
         lines.append(f"- {base}, {_model_name(curve[0])}, noise={noise}: image gain at the tuned threshold by training "
                      f"scenes {listed}; over {', '.join(str(n) for n in fit)} it grows {slope:+.1f} points per doubling "
-                     f"and {verdict} (single runs: see the run-to-run spread).")
+                     f"and {verdict} (see the run-to-run spread).")
     return lines
 
 
@@ -794,7 +799,7 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
             by_size = {r["scenes"]["train"]: r for r in curve}
             cells = [("" if n not in by_size else f"{_pct(_tuned(by_size[n]))} / {_auroc(by_size[n])}") for n in sizes]
             lines.append(f"| {base} | {noise} | {_model_name(curve[0])} | " + " | ".join(cells) + " |")
-    trends = image_gain_trends(curves)
+    trends = image_gain_trends(curves, rows)
     if trends:
         lines += ["", f"What the curve predicts for the image gain (goal >= {IMAGE_GAIN_GOAL:.0f} points on the new "
                   f"protocol): a straight line in log2(training scenes) through the largest {TREND_POINTS} sizes "

@@ -236,5 +236,11 @@ def test_learning_curve_projects_the_image_gain_from_its_largest_sizes():
             r["metrics"]["tuned"]["test_accuracy"] = 0.80
     (line,) = image_gain_trends(learning_curves(rows))
     assert "does not grow there" in line
+    # a replicate with its own blanked twin joins its size's mean: (+3.0 + +1.0) / 2 at 2400
+    f, b = _row("varied_tabletop", train=2400), _row("varied_tabletop_blind", train=2400, blank_depth=True)
+    f["replicate"] = b["replicate"] = 1
+    f["metrics"]["tuned"], b["metrics"]["tuned"] = {"test_accuracy": 0.83}, {"test_accuracy": 0.82}
+    (line,) = image_gain_trends(learning_curves(rows + [f, b]), rows + [f, b])
+    assert "2400: +2.0 (mean of 2 replicates)" in line
     # without a blanked twin at three sizes there is no trend
     assert image_gain_trends(learning_curves([r for r in rows if not r["blank_depth"] or r["scenes"]["train"] < 600])) == []
