@@ -741,19 +741,16 @@ def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None =
     log2(training scenes) over the largest TREND_POINTS sizes, and the size at which that line reaches
     IMAGE_GAIN_GOAL. A projection from few runs: each point carries a replicate's spread."""
     rows = rows or []
+    pool = rows or [r for curve in curves.values() for r in curve]  # where the blanked twins are looked up
     lines = []
     for key, curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1], VARIANTS.index(kv[0][2]))):
-        base, noise, variant, network, *rest = key
-        if variant == "blind" or str(variant).startswith("context_free"):
-            continue
-        if (base, noise, "blind", network, *rest) not in curves:
+        base, noise, _, network, *rest = key
+        if _is_baseline(curve[0]) or (base, noise, "blind", network, *rest) not in curves:
             continue
         gains, counts = {}, {}
         for full in curve:
-            pairs = [(r, find_variant(rows + curves[(base, noise, "blind", network, *rest)], r, "blind"))
-                     for r in [full, *replicates_of(full, rows)]]
-            values = [100 * (_tuned(f) - _tuned(b)) for f, b in pairs
-                      if b is not None and _tuned(f) is not None and _tuned(b) is not None]
+            gain_of = (_lead(_tuned(r), _tuned(find_variant(pool, r, "blind"))) for r in [full, *replicates_of(full, rows)])
+            values = [g for g in gain_of if g is not None]
             if values:
                 gains[full["scenes"]["train"]], counts[full["scenes"]["train"]] = float(np.mean(values)), len(values)
         shared = sorted(gains)

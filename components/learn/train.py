@@ -151,15 +151,14 @@ def _quiet_lightning():
 
 def model_config_for(params: TrainParams, in_channels: int) -> dict:
     """The constructor config of the network `params` describe (the seed's FCN keeps its two keys)."""
+    # options both networks take, absent when off (older configs hold)
+    shared = {**({"point_features": True} if params.point_features else {}),
+              **({"reason_classes": REASON_CLASSES} if params.reason_weight > 0 else {})}
     if params.arch == "pixel_mlp":
         config = {"arch": "pixel_mlp", "in_channels": in_channels, "hidden": params.pixel_hidden}
         if params.proposal_pixels:
             config["proposal_pixels"] = True
-        if params.point_features:
-            config["point_features"] = True
-        if params.reason_weight > 0:
-            config["reason_classes"] = REASON_CLASSES
-        return config
+        return {**config, **shared}
     config = {"in_channels": in_channels, "width": float(params.width)}
     if params.pixel_path:
         config.update(context_channels=params.context_channels, pixel_path=True, pixel_hidden=params.pixel_hidden)
@@ -167,11 +166,7 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
             config["proposal_pixels"] = True
         if params.scan_channels:
             config.update(scan_channels=params.scan_channels, scan_spread=params.scan_spread)
-    if params.point_features:
-        config["point_features"] = True
-    if params.reason_weight > 0:
-        config["reason_classes"] = REASON_CLASSES
-    return config
+    return {**config, **shared}
 
 
 def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParams, log_dir: str | os.PathLike,
@@ -218,8 +213,9 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
         if not isinstance(reasons, np.ndarray) or reasons.shape != y.shape or reasons.dtype != np.uint8:
             raise ValueError(f"train.reason_weight > 0 needs reasons, a uint8 array of shape {y.shape}, got "
                              f"{getattr(reasons, 'dtype', type(reasons).__name__)} {getattr(reasons, 'shape', '')}")
-        if reasons[mask].size and int(reasons[mask].max()) >= REASON_CLASSES:
-            raise ValueError(f"reasons at proposal pixels must be < {REASON_CLASSES}, got {int(reasons[mask].max())}")
+        largest = int(reasons[mask].max(initial=0))
+        if largest >= REASON_CLASSES:
+            raise ValueError(f"reasons at proposal pixels must be < {REASON_CLASSES}, got {largest}")
     else:
         reasons = None
     model_config = model_config_for(params, int(x.shape[1]))
