@@ -26,7 +26,7 @@ from pipeline.engine.plan import plan_tasks
 from pipeline.engine.progress import DaskProgress, StageProgress
 from pipeline.engine.stage import load_registry
 from pipeline.engine.store import Store
-from pipeline.engine.task import RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, local_workers, run_task, thread_counts
+from pipeline.engine.task import RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, local_workers, run_task, thread_counts, usable_cores
 
 # the names callers import from here (the CLI, the sweep, benchmarks, tests)
 __all__ = ["ExecutorError", "RUN_SPECIFIC_SUFFIX", "Runtime", "TaskFailed", "build_graph", "open_cluster",
@@ -148,7 +148,7 @@ def run_tasks(tasks: list[Task], runtime: Runtime, executor: dict, progress: boo
     timings = timings if timings is not None else {}
     runtime = dataclasses.replace(runtime, run_id=uuid.uuid4().hex)
     store = Store(runtime.store_root, runtime.storage_options)
-    plan = plan_tasks(tasks, store, verify=runtime.verify, audit=runtime.audit, threads=os.cpu_count() or 1)
+    plan = plan_tasks(tasks, store, verify=runtime.verify, audit=runtime.audit, threads=usable_cores())
     timings["plan_seconds"] = plan.seconds
     computed = {}
     if plan.compute:

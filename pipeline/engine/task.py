@@ -41,17 +41,26 @@ class Runtime:
     registry: str = ""  # "module:attribute" of the application's Registry, imported by every worker
 
 
+def usable_cores() -> int:
+    """The cores this process may run on: its CPU affinity (taskset, a cpuset of a container or a batch
+    scheduler) where the platform has one, else every core of the machine."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):  # macOS and Windows have no affinity call
+        return os.cpu_count() or 1
+
+
 def local_workers(executor: dict) -> int:
     """Concurrent tasks of a local executor: `n_workers`, null meaning one per core for processes (one for
     the others: sync runs one task at a time, and threads share one interpreter's GIL)."""
     if executor.get("n_workers") is not None:
         return int(executor["n_workers"])
-    return (os.cpu_count() or 1) if executor.get("name") == "processes" else 1
+    return usable_cores() if executor.get("name") == "processes" else 1
 
 
 def thread_counts(executor: dict) -> dict:
     """Threads per task (the registry's thread hook sets them), so that concurrent tasks share the cores instead of oversubscribing them."""
-    cores = os.cpu_count() or 1
+    cores = usable_cores()
     kind = executor.get("name", "threads")
     if kind == "distributed":
         if executor.get("address"):  # workers elsewhere: each resolves against its own cores
@@ -86,7 +95,7 @@ def _threads(runtime: Runtime, per_item: bool) -> int:
     n = runtime.threads_per_task if per_item else runtime.threads_aggregate
     if n > 0:
         return n
-    cores = os.cpu_count() or 1
+    cores = usable_cores()
     if not per_item:
         return cores
     worker = _current_worker()

@@ -70,3 +70,21 @@ def test_a_worker_started_after_its_driver_died_exits(driver_alive):
               "print('alive')\n")
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert (proc.returncode, proc.stdout.strip()) == ((0, "alive") if driver_alive else (1, ""))
+
+
+def test_local_executors_size_themselves_to_the_cores_this_process_may_use(monkeypatch):
+    """Under taskset or a container's cpuset, one worker and one thread per usable core, not per machine core."""
+    import os
+
+    from pipeline.engine import task
+
+    if not hasattr(os, "sched_getaffinity"):
+        pytest.skip("no CPU affinity on this platform")
+    monkeypatch.setattr(os, "cpu_count", lambda: 16)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3})
+    assert task.usable_cores() == 1
+    assert task.local_workers({"name": "processes", "n_workers": None}) == 1
+    assert task.thread_counts({"name": "processes", "n_workers": None}) == {"threads_per_task": 1, "threads_aggregate": 1}
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    assert task.local_workers({"name": "processes", "n_workers": None}) == 4
+    assert task.thread_counts({"name": "threads", "n_workers": 2}) == {"threads_per_task": 2, "threads_aggregate": 4}
