@@ -1,0 +1,172 @@
+"""How much of a label is the IK solver's luck? The test scenes of a finished run are labelled again with
+other IK seeds (everything else as stored: scene, grasps, prune, planner, collision checker), and the
+labels are compared with the stored ones.
+
+    python benchmarks/label_repeatability.py <run dir> [--scenes 100] [--seeds 2] [--split test] [--choice nearest]
+
+Why: IK runs every goal from the robot's start configuration first, and only the goals that fail there
+from `ik.restarts` extra starts drawn from a seed of the grasps' key. Which start succeeds decides the
+arm configuration (a 7-DOF arm has many for one grasp), and the configuration decides whether the
+straight joint-space path from the start collides. Nothing in the depth image tells the seed, so a label
+that flips with it is noise to any model of the image. With R labellings of each proposal, r its share
+of "reachable" ones: no predictor of the scene can be right more often than the mean of max(r, 1 - r)
+(estimated from R samples, which overstates it for small R), and the pairwise flip rate f bounds that
+ceiling between 1 - f and 1 - f / 2.
+
+`--choice nearest` asks what another rule for picking the IK solution would give: every start (q_start
+and the same restarts) is run to its end (solve_ik_multi) and the successful solution nearest q_start (the
+largest joint move, the snap path's length in waypoints) is kept, for the stored seed and the others; the
+flips are then counted between those labellings, and their differences from the stored labels reported.
+
+Prints the flips by stored reason, the share of proposals whose IK answer (solved or not, the solution)
+depends on the seed, and the ceiling. Nothing is written to the store."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+REASONS = {0: "reachable", 1: "no IK", 2: "gripper", 3: "path"}
+
+
+class _Arrays(dict):
+    """An ik input for plan_check's stage function: its arrays by name (the stage reads nothing else)."""
+
+
+def ceiling_bounds(labels: np.ndarray) -> dict:
+    """labels [R, n] bool, R labellings of n proposals -> the ceiling's plug-in estimate and bounds."""
+    share = labels.mean(axis=0)
+    pairs = [(i, j) for i in range(len(labels)) for j in range(i + 1, len(labels))]
+    flip = float(np.mean([np.mean(labels[i] != labels[j]) for i, j in pairs])) if pairs else 0.0
+    return {"plug_in": float(np.maximum(share, 1 - share).mean()), "pairwise_flip": flip,
+            "lower": 1 - flip, "upper": 1 - flip / 2}
+
+
+def nearest_solution(model, pose: np.ndarray, params) -> tuple[np.ndarray, np.ndarray]:
+    """Every start run to its end; the successful solution with the smallest largest joint move from q_start."""
+    from components.robot.ik import solve_ik_multi
+
+    multi = solve_ik_multi(model, pose, params.restarts + 1, params)  # q [m, k, dof], ok [m, k]
+    q_start = model.q_start.cpu().numpy()
+    move = np.where(multi.ok, np.abs(np.nan_to_num(multi.q) - q_start).max(axis=2), np.inf)  # [m, k]
+    pick = np.argmin(move, axis=1)
+    q = multi.q[np.arange(len(pose)), pick]
+    ok = multi.ok.any(axis=1)
+    return np.where(ok[:, None], q, 0.0).astype(np.float32), ok
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dir")
+    parser.add_argument("--scenes", type=int, default=100)
+    parser.add_argument("--seeds", type=int, default=2, help="IK seeds besides the stored one")
+    parser.add_argument("--split", default="test")
+    parser.add_argument("--choice", choices=("first", "nearest"), default="first",
+                        help="the IK's rule (first: the ik stage's, the first successful start in order)")
+    args = parser.parse_args(argv)
+
+    import zarr
+
+    from components.robot.ik import IKParams, solve_ik
+    from pipeline.engine.keys import derive_seed
+    from pipeline.engine.stage import RunContext
+    from pipeline.engine.store import Store
+    from pipeline.stages import REGISTRY, robot_model
+
+    manifest = json.loads((Path(args.run_dir) / "manifest.json").read_text())
+    store = Store(manifest["store"])
+    tasks = [t for t in manifest["tasks"] if t["stage"] == "plan_check" and t.get("split") == args.split][:args.scenes]
+    if not tasks:
+        raise SystemExit(f"{args.run_dir}: no plan_check tasks of split {args.split!r} in its manifest")
+    # The scene-dependent proposals (their label with the own object alone differs), where the run has them.
+    reference = {(t.get("split"), t.get("scene")): t["key"] for t in manifest["tasks"] if t["stage"] == "reference"}
+    plan_check = REGISTRY["plan_check"].fn
+    ctx = RunContext(device="cpu", num_threads=1)
+    stored_all, relabelled, reasons, ik_changed, ok_changed, control, dependent = [], [[] for _ in range(args.seeds)], [], [], [], [], []
+    control_reasons = []
+    started = time.perf_counter()
+    for task in tasks:
+        attrs = dict(zarr.open_group(task["path"], mode="r").attrs)
+        inputs = {name: store.open(name.split("@")[0], key) for name, key in attrs["inputs"].items()}
+        stored = store.open("plan_check", task["key"])
+        ik = inputs["ik"]
+        ik_params = dict(zarr.open_group(store.path("ik", ik.key), mode="r").attrs)["params"]["ik"]
+        model = robot_model(inputs["scene"])
+        pose = np.asarray(inputs["grasps"]["pose"])
+        stored_all.append(np.asarray(stored["reachable"], bool))
+        reasons.append(np.asarray(stored["reason"], np.uint8))
+        ref_key = reference.get((task.get("split"), task.get("scene")))
+        dependent.append(None if ref_key is None else
+                         np.asarray(store.open("reference", ref_key)["reachable"], bool) != stored_all[-1])
+        q0, ok0 = np.asarray(ik["q"]), np.asarray(ik["ok"], bool)
+        changed, ok_diff = np.zeros(len(pose), bool), np.zeros(len(pose), bool)
+        # The control first: the stored seed (as the ik stage derives it) must give the stored labels.
+        def solve(seed):
+            params = IKParams.from_dict({**ik_params, "seed": seed})
+            if args.choice == "nearest":
+                return nearest_solution(model, pose, params)
+            result = solve_ik(model, pose, params)
+            return result.q.astype(np.float32), result.ok.astype(bool)
+
+        q, ok = solve(derive_seed("ik", inputs["grasps"].key) % (2**31))
+        out = plan_check(attrs["params"], {**inputs, "ik": _Arrays(q=q, ok=ok)}, ctx)
+        control.append(np.asarray(out.arrays["reachable"], bool))
+        if args.choice == "nearest":  # the rule's own labels are the reference of the flips
+            q0, ok0 = q, ok
+            control_reasons.append(np.asarray(out.arrays["reason"], np.uint8))
+        for r in range(args.seeds):
+            q, ok = solve(derive_seed("ik", inputs["grasps"].key, "repeat", r) % (2**31))
+            changed |= (ok != ok0) | (ok & ok0 & (np.abs(q - q0).max(axis=1) > 1e-3))
+            ok_diff |= ok != ok0
+            out = plan_check(attrs["params"], {**inputs, "ik": _Arrays(q=q, ok=ok)}, ctx)
+            relabelled[r].append(np.asarray(out.arrays["reachable"], bool))
+        ik_changed.append(changed)
+        ok_changed.append(ok_diff)
+    seconds = time.perf_counter() - started
+
+    stored_labels = np.concatenate(stored_all)
+    reason = np.concatenate(reasons)
+    own = np.concatenate(control)  # the stored seed under --choice (the stored labels under "first")
+    labels = np.stack([own] + [np.concatenate(r) for r in relabelled])  # [R, n]
+    flipped = (labels != labels[:1]).any(axis=0)
+    n = len(stored_labels)
+    print(f"{args.run_dir}: {len(tasks)} {args.split} scenes, {n} proposals, {args.seeds} more IK seeds "
+          f"({seconds:.0f} s)")
+    if args.choice == "first":
+        print(f"- control, the stored IK seed again: {int((own != stored_labels).sum())} labels differ "
+              "from the stored ones (0 expected)")
+    else:
+        mix = np.concatenate(control_reasons)
+        print(f"- nearest solution, the stored seed: {int((own != stored_labels).sum())} labels "
+              f"({np.mean(own != stored_labels):.1%}) differ from the stored ones; reachable {own.mean():.1%} "
+              f"(stored {stored_labels.mean():.1%}); reasons now " +
+              ", ".join(f"{name} {np.mean(mix == code):.1%}" for code, name in REASONS.items()) + "; stored " +
+              ", ".join(f"{name} {np.mean(reason == code):.1%}" for code, name in REASONS.items()))
+    print(f"- IK answer depends on the seed (solved or not, or another solution): "
+          f"{np.concatenate(ik_changed).mean():.1%}; solved or not: {np.concatenate(ok_changed).mean():.1%}")
+    print(f"- label differs from the stored seed's under some other seed: {flipped.sum()} ({flipped.mean():.1%})")
+    print("| stored reason | proposals | flipped under some other seed | share |")
+    print("|---|---:|---:|---:|")
+    for code, name in REASONS.items():
+        rows = reason == code
+        print(f"| {name} | {rows.sum()} | {flipped[rows].sum()} | {flipped[rows].mean() if rows.any() else 0:.1%} |")
+    subsets = {"all": np.ones(n, bool)}
+    if all(d is not None for d in dependent):
+        sd = np.concatenate(dependent)
+        subsets.update({"scene-dependent": sd, "the rest": ~sd})
+    for name, rows in subsets.items():
+        bounds = ceiling_bounds(labels[:, rows])
+        print(f"- {name} ({rows.sum()} proposals): ceiling of any image model's accuracy plug-in {bounds['plug_in']:.1%} "
+              f"(R = {len(labels)}); pairwise flip rate {bounds['pairwise_flip']:.2%}, so between "
+              f"{bounds['lower']:.1%} and {bounds['upper']:.1%}")
+
+
+if __name__ == "__main__":
+    main()
