@@ -95,8 +95,9 @@ def _conf_value(relative: str, dotted: str):
 
 def training_settings(config: dict) -> str:
     """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha and
-    weight decay of conf/config.yaml, the corpus's own instances a class; a constant rate and no weight
-    average and no reason loss, which are absent there), as a short label; rows pair with baselines of the same settings only
+    weight decay of conf/config.yaml, the corpus's own instances a class, the model's own context channels
+    and pixel-path width; a constant rate and no weight average and no reason loss, which are absent there),
+    as a short label; rows pair with baselines of the same settings only
     ("" for the defaults)."""
     parts = []
     train = config.get("train") or {}
@@ -121,6 +122,11 @@ def training_settings(config: dict) -> str:
     instances = corpus.get("instances_per_class")
     if "name" in corpus and instances != _conf_value(f"corpus/{corpus['name']}.yaml", "instances_per_class"):
         parts.append(f"{instances} instances a class")
+    model = config.get("model") or {}
+    for key, label in (("context_channels", "context channels"), ("pixel_hidden", "pixel hidden")):
+        default = _conf_value(f"model/{model.get('name')}.yaml", key) if "name" in model else None
+        if key in model and default is not None and model[key] != default:
+            parts.append(f"{label} {model[key]}")
     return ", ".join(parts)
 
 

@@ -177,6 +177,10 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     # each corpus's own default count is no difference (clutter33, tabletop_3dnet's corpus, has 20 a class)
     assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 20}}) == ""
     assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 50}}) == "50 instances a class"
+    # the head's widths against the model's own yaml (fcn_pixel: 16 context channels, 64 hidden)
+    assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 16, "pixel_hidden": 64}}) == ""
+    assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 64, "pixel_hidden": 64}}) == \
+        "context channels 64"
     default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
     alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
     wide_blind = {**_variant_row("blind", 0.87, 0.8), "training": "", "width": 0.5}
