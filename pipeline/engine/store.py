@@ -9,6 +9,7 @@ reader never sees a partial artifact, but on an object store the move is a copy 
 object, not one atomic rename (see docs/data_format.md, "Atomicity")."""
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -181,6 +182,24 @@ class LocalFiles:
     def drop_work_dir(self, stage: str, key: str) -> None:
         shutil.rmtree(self.root / WORK_DIR / stage / key, ignore_errors=True)
 
+    @contextlib.contextmanager
+    def work_lock(self, stage: str, key: str):
+        """Exclusive use of (stage, key)'s work dir across processes: an flock on `<store>/.locks/<stage>/<key>`,
+        a file that is kept (removing a lock file races with its next taker) and holds nothing."""
+        try:
+            import fcntl
+        except ImportError:  # no flock (Windows): one run per store there
+            yield
+            return
+        path = self.root / ".locks" / stage / key
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a") as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
     def exists(self, stage: str, key: str) -> bool:
         return (self.root / stage / key / "zarr.json").is_file()
 
@@ -280,6 +299,9 @@ class FsspecFiles:
 
     def drop_work_dir(self, stage: str, key: str) -> None:
         pass
+
+    def work_lock(self, stage: str, key: str):
+        return contextlib.nullcontext()  # no work dir to share
 
     def exists(self, stage: str, key: str) -> bool:
         return self.fs.isfile(self.path(stage, key, "zarr.json"))
@@ -432,6 +454,10 @@ class Store:
 
     def drop_work_dir(self, stage: str, key: str) -> None:
         self.files.drop_work_dir(stage, key)
+
+    def work_lock(self, stage: str, key: str):
+        """A context in which this process alone uses (stage, key)'s work dir (runs sharing a store wait)."""
+        return self.files.work_lock(stage, key)
 
     # ---------------------------------------------------------------- artifacts
 

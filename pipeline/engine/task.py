@@ -4,6 +4,7 @@ thread count set for the kind of stage it is (the registry's thread hook); plain
 Runtime) and out (a record)."""
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -136,31 +137,37 @@ def run_task(task: Task, runtime: Runtime, *upstream: dict) -> dict:
     work_dir = store.work_dir(task.stage, task.key) if stage.resumable else None
     context = RunContext(device=device, num_threads=threads, log_dir=log_dir,
                          work_dir=None if work_dir is None else str(work_dir))
-    try:
-        inputs = {name: store.open(stage_name, key) for name, (stage_name, key) in task.inputs.items()}
-        output = stage.fn(task.params, inputs, context)
-        timings = {k: v for k, v in output.attrs.items() if k.endswith(RUN_SPECIFIC_SUFFIX)}
-        if timings:  # keep the artifact a function of its key alone: timings go to the manifest
-            output = type(output)(output.arrays, {k: v for k, v in output.attrs.items() if k not in timings})
-            record["timings"] = timings
-        output = type(output)(output.arrays, output.attrs, {**stage.dimension_names(output.arrays), **output.dims})
-        # params in the key's canonical (sorted) order: the bytes do not depend on how the config was composed
-        attrs = {"stage": task.stage, "key": task.key, "version": stage.version,
-                 "params": json.loads(canonical_json(task.params)),
-                 "inputs": {name: key for name, (_, key) in task.inputs.items()}}
-        attrs.update(task.artifact_attrs)
-        store.write(task.stage, task.key, output, attrs)
-        if work_dir is not None:
-            store.drop_work_dir(task.stage, task.key)
-    except TaskFailed:
-        raise
-    except CorruptArtifact as err:
-        # With verify the plan re-hashed this input before the run: it changed since (another writer)
-        hint = "run again to recompute it" if runtime.verify else "run with store.verify=true to recompute it"
-        raise TaskFailed(f"{where} refused a corrupt input: {err}; {hint}, or delete it") from err
-    except Exception as err:
-        detail = "".join(traceback.format_exception_only(type(err), err)).strip()
-        raise TaskFailed(f"{where} failed: {detail}") from err
+    # A resumable task keeps work under its key: two runs on one store must not both resume from (and then
+    # drop) the same checkpoints, so the second waits for the first and then finds its artifact.
+    with store.work_lock(task.stage, task.key) if work_dir is not None else contextlib.nullcontext():
+        if work_dir is not None and store.check(task.stage, task.key) == []:
+            store.drop_work_dir(task.stage, task.key)  # made again above, after the other run dropped it
+            return {**record, "status": "cached", "seconds": time.perf_counter() - start}
+        try:
+            inputs = {name: store.open(stage_name, key) for name, (stage_name, key) in task.inputs.items()}
+            output = stage.fn(task.params, inputs, context)
+            timings = {k: v for k, v in output.attrs.items() if k.endswith(RUN_SPECIFIC_SUFFIX)}
+            if timings:  # keep the artifact a function of its key alone: timings go to the manifest
+                output = type(output)(output.arrays, {k: v for k, v in output.attrs.items() if k not in timings})
+                record["timings"] = timings
+            output = type(output)(output.arrays, output.attrs, {**stage.dimension_names(output.arrays), **output.dims})
+            # params in the key's canonical (sorted) order: the bytes do not depend on how the config was composed
+            attrs = {"stage": task.stage, "key": task.key, "version": stage.version,
+                     "params": json.loads(canonical_json(task.params)),
+                     "inputs": {name: key for name, (_, key) in task.inputs.items()}}
+            attrs.update(task.artifact_attrs)
+            store.write(task.stage, task.key, output, attrs)
+            if work_dir is not None:
+                store.drop_work_dir(task.stage, task.key)
+        except TaskFailed:
+            raise
+        except CorruptArtifact as err:
+            # With verify the plan re-hashed this input before the run: it changed since (another writer)
+            hint = "run again to recompute it" if runtime.verify else "run with store.verify=true to recompute it"
+            raise TaskFailed(f"{where} refused a corrupt input: {err}; {hint}, or delete it") from err
+        except Exception as err:
+            detail = "".join(traceback.format_exception_only(type(err), err)).strip()
+            raise TaskFailed(f"{where} failed: {detail}") from err
     return {**record, "status": "computed", "seconds": time.perf_counter() - start}
 
 

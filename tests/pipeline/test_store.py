@@ -234,3 +234,39 @@ def test_pipeline_runs_into_a_memory_store(memory_root, tmp_path):
     again = run(config, tmp_path / "run2")
     assert {t["status"] for t in again["tasks"]} == {"cached"}
     assert again["metrics"] == manifest["metrics"]
+
+
+def test_work_lock_lets_one_run_at_a_time_use_a_keys_work_dir(tmp_path):
+    """Two runs on one store that train the same key: the second waits until the first has written (and
+    dropped its checkpoints), instead of resuming from files the first is about to remove."""
+    import threading
+    import time
+
+    from pipeline.engine.store import Store
+
+    store = Store(tmp_path / "store")
+    held, release, order = threading.Event(), threading.Event(), []
+
+    def first():
+        with store.work_lock("train", "k"):
+            held.set()
+            release.wait(10)
+            order.append("first done")
+
+    def second():
+        with store.work_lock("train", "k"):
+            order.append("second in")
+
+    a = threading.Thread(target=first)
+    a.start()
+    assert held.wait(10)
+    b = threading.Thread(target=second)
+    b.start()
+    time.sleep(0.3)
+    assert order == []  # still waiting for the first
+    release.set()
+    a.join(10)
+    b.join(10)
+    assert order == ["first done", "second in"]
+    with store.work_lock("train", "other"):  # other keys do not wait
+        pass
