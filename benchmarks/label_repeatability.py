@@ -36,10 +36,6 @@ sys.path.insert(0, str(ROOT))
 REASONS = {0: "reachable", 1: "no IK", 2: "gripper", 3: "path"}
 
 
-class _Arrays(dict):
-    """An ik input for plan_check's stage function: its arrays by name (the stage reads nothing else)."""
-
-
 def ceiling_bounds(labels: np.ndarray) -> dict:
     """labels [R, n] bool, R labellings of n proposals -> the ceiling's plug-in estimate and bounds."""
     share = labels.mean(axis=0)
@@ -62,6 +58,18 @@ def nearest_solution(model, pose: np.ndarray, params) -> tuple[np.ndarray, np.nd
     return np.where(ok[:, None], q, 0.0).astype(np.float32), ok
 
 
+def solve(model, pose: np.ndarray, ik_params: dict, seed: int, choice: str) -> dict:
+    """The ik input plan_check's stage function reads (q, ok) under another seed and the chosen rule."""
+    from components.robot.ik import IKParams, solve_ik
+
+    params = IKParams.from_dict({**ik_params, "seed": seed})
+    if choice == "nearest":
+        q, ok = nearest_solution(model, pose, params)
+        return {"q": q, "ok": ok}
+    result = solve_ik(model, pose, params)
+    return {"q": result.q.astype(np.float32), "ok": result.ok.astype(bool)}
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dir")
@@ -72,9 +80,6 @@ def main(argv=None) -> None:
                         help="the IK's rule (first: the ik stage's, the first successful start in order)")
     args = parser.parse_args(argv)
 
-    import zarr
-
-    from components.robot.ik import IKParams, solve_ik
     from pipeline.engine.keys import derive_seed
     from pipeline.engine.stage import RunContext
     from pipeline.engine.store import Store
@@ -89,43 +94,37 @@ def main(argv=None) -> None:
     reference = {(t.get("split"), t.get("scene")): t["key"] for t in manifest["tasks"] if t["stage"] == "reference"}
     plan_check = REGISTRY["plan_check"].fn
     ctx = RunContext(device="cpu", num_threads=1)
-    stored_all, relabelled, reasons, ik_changed, ok_changed, control, dependent = [], [[] for _ in range(args.seeds)], [], [], [], [], []
-    control_reasons = []
+    stored_all, reasons, control, control_reasons, dependent, ik_changed, ok_changed = [], [], [], [], [], [], []
+    relabelled = [[] for _ in range(args.seeds)]
     started = time.perf_counter()
     for task in tasks:
-        attrs = dict(zarr.open_group(task["path"], mode="r").attrs)
-        inputs = {name: store.open(name.split("@")[0], key) for name, key in attrs["inputs"].items()}
         stored = store.open("plan_check", task["key"])
-        ik = inputs["ik"]
-        ik_params = dict(zarr.open_group(store.path("ik", ik.key), mode="r").attrs)["params"]["ik"]
+        inputs = {name: store.open(name.split("@")[0], key) for name, key in stored.attrs["inputs"].items()}
+        ik, grasps = inputs["ik"], inputs["grasps"]
+        ik_params = ik.attrs["params"]["ik"]
         model = robot_model(inputs["scene"])
-        pose = np.asarray(inputs["grasps"]["pose"])
+        pose = np.asarray(grasps["pose"])
         stored_all.append(np.asarray(stored["reachable"], bool))
         reasons.append(np.asarray(stored["reason"], np.uint8))
         ref_key = reference.get((task.get("split"), task.get("scene")))
         dependent.append(None if ref_key is None else
                          np.asarray(store.open("reference", ref_key)["reachable"], bool) != stored_all[-1])
-        q0, ok0 = np.asarray(ik["q"]), np.asarray(ik["ok"], bool)
-        changed, ok_diff = np.zeros(len(pose), bool), np.zeros(len(pose), bool)
         # The control first: the stored seed (as the ik stage derives it) must give the stored labels.
-        def solve(seed):
-            params = IKParams.from_dict({**ik_params, "seed": seed})
-            if args.choice == "nearest":
-                return nearest_solution(model, pose, params)
-            result = solve_ik(model, pose, params)
-            return result.q.astype(np.float32), result.ok.astype(bool)
-
-        q, ok = solve(derive_seed("ik", inputs["grasps"].key) % (2**31))
-        out = plan_check(attrs["params"], {**inputs, "ik": _Arrays(q=q, ok=ok)}, ctx)
+        answer = solve(model, pose, ik_params, derive_seed("ik", grasps.key) % (2**31), args.choice)
+        out = plan_check(stored.attrs["params"], {**inputs, "ik": answer}, ctx)
         control.append(np.asarray(out.arrays["reachable"], bool))
-        if args.choice == "nearest":  # the rule's own labels are the reference of the flips
-            q0, ok0 = q, ok
+        if args.choice == "nearest":  # the rule's own answer and labels are the reference of the flips
+            q0, ok0 = answer["q"], answer["ok"]
             control_reasons.append(np.asarray(out.arrays["reason"], np.uint8))
+        else:
+            q0, ok0 = np.asarray(ik["q"]), np.asarray(ik["ok"], bool)
+        changed, ok_diff = np.zeros(len(pose), bool), np.zeros(len(pose), bool)
         for r in range(args.seeds):
-            q, ok = solve(derive_seed("ik", inputs["grasps"].key, "repeat", r) % (2**31))
+            answer = solve(model, pose, ik_params, derive_seed("ik", grasps.key, "repeat", r) % (2**31), args.choice)
+            q, ok = answer["q"], answer["ok"]
             changed |= (ok != ok0) | (ok & ok0 & (np.abs(q - q0).max(axis=1) > 1e-3))
             ok_diff |= ok != ok0
-            out = plan_check(attrs["params"], {**inputs, "ik": _Arrays(q=q, ok=ok)}, ctx)
+            out = plan_check(stored.attrs["params"], {**inputs, "ik": answer}, ctx)
             relabelled[r].append(np.asarray(out.arrays["reachable"], bool))
         ik_changed.append(changed)
         ok_changed.append(ok_diff)

@@ -31,6 +31,7 @@ from pipeline.engine.stage import ArtifactView, StageOutput
 STORE_FORMAT = 1  # bump when the on-disk layout of artifacts changes incompatibly
 MARKER = ".reachfcn-store.json"  # {"store_format": N} at the store root (dot-named: not an artifact)
 TMP_PREFIX = ".tmp-"  # work in progress, beside the final artifact
+LOCK_DIR = ".locks"  # one empty file per (stage, key) whose work dir a run holds (Store.work_lock)
 WORK_DIR = ".work"  # resumable work of tasks whose artifact is not written yet (pipeline.engine.store.Store.work_dir)
 # zarr warns on every consolidation (from its event-loop thread, so a local catch_warnings misses it)
 warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part", module="zarr")
@@ -191,7 +192,7 @@ class LocalFiles:
         except ImportError:  # no flock (Windows): one run per store there
             yield
             return
-        path = self.root / ".locks" / stage / key
+        path = self.root / LOCK_DIR / stage / key
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "a") as handle:
             fcntl.flock(handle, fcntl.LOCK_EX)

@@ -4,7 +4,6 @@ with train / evaluate routed to the worker that offers a GPU resource. Both give
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import time
@@ -12,10 +11,11 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.engine.task import usable_cores
 from tests.pipeline.test_faults import ROOT, SMALL, TIMEOUT, manifest, n_artifacts, snapshot
 
 DASK = str(Path(sys.executable).with_name("dask"))
-CORES = os.cpu_count() or 1
+CORES = usable_cores()  # what thread_counts sizes the LocalCluster by
 # The LocalCluster's automatic torch threads (2 workers x 1 thread), stated explicitly for the joined cluster.
 THREADS = [f"executor.task_threads={max(1, CORES // 2)}", f"executor.train_threads={CORES}"]
 
