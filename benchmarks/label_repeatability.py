@@ -5,10 +5,12 @@ labels are compared with the stored ones.
     python benchmarks/label_repeatability.py <run dir> [--scenes 100] [--seeds 2] [--split test] [--choice nearest]
 
 Why: IK runs every goal from the robot's start configuration first, and only the goals that fail there
-from `ik.restarts` extra starts drawn from a seed of the grasps' key. Which start succeeds decides the
+from `ik.restarts` extra starts, drawn from `ik.seed` alone since v3 of the ik stage (the same sequence
+for every scene; v2 drew it from a seed of each scene's grasps key). Which start succeeds decides the
 arm configuration (a 7-DOF arm has many for one grasp), and the configuration decides whether the
-straight joint-space path from the start collides. Nothing in the depth image tells the seed, so a label
-that flips with it is noise to any model of the image. With R labellings of each proposal, r its share
+straight joint-space path from the start collides. Under v2 nothing in the depth image told the
+per-scene seed, so a label that flipped with it was noise to any model of the image; under v3 the flips
+measure how much the labels depend on the choice of one sequence for all scenes. With R labellings of each proposal, r its share
 of "reachable" ones: no predictor of the scene can be right more often than the mean of max(r, 1 - r)
 (estimated from R samples, which overstates it for small R), and the pairwise flip rate f bounds that
 ceiling between 1 - f and 1 - f / 2.
@@ -83,7 +85,7 @@ def main(argv=None) -> None:
     from pipeline.engine.keys import derive_seed
     from pipeline.engine.stage import RunContext
     from pipeline.engine.store import Store
-    from pipeline.stages import REGISTRY, robot_model
+    from pipeline.stages import REGISTRY, ik_restart_seed, robot_model
 
     manifest = json.loads((Path(args.run_dir) / "manifest.json").read_text())
     store = Store(manifest["store"])
@@ -110,7 +112,7 @@ def main(argv=None) -> None:
         dependent.append(None if ref_key is None else
                          np.asarray(store.open("reference", ref_key)["reachable"], bool) != stored_all[-1])
         # The control first: the stored seed (as the ik stage derives it) must give the stored labels.
-        answer = solve(model, pose, ik_params, derive_seed("ik", grasps.key) % (2**31), args.choice)
+        answer = solve(model, pose, ik_params, ik_restart_seed(ik_params), args.choice)
         out = plan_check(stored.attrs["params"], {**inputs, "ik": answer}, ctx)
         control.append(np.asarray(out.arrays["reachable"], bool))
         if args.choice == "nearest":  # the rule's own answer and labels are the reference of the flips
@@ -120,7 +122,7 @@ def main(argv=None) -> None:
             q0, ok0 = np.asarray(ik["q"]), np.asarray(ik["ok"], bool)
         changed, ok_diff = np.zeros(len(pose), bool), np.zeros(len(pose), bool)
         for r in range(args.seeds):
-            answer = solve(model, pose, ik_params, derive_seed("ik", grasps.key, "repeat", r) % (2**31), args.choice)
+            answer = solve(model, pose, ik_params, derive_seed("ik", "repeat", r) % (2**31), args.choice)
             q, ok = answer["q"], answer["ok"]
             changed |= (ok != ok0) | (ok & ok0 & (np.abs(q - q0).max(axis=1) > 1e-3))
             ok_diff |= ok != ok0

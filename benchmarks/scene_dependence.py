@@ -61,7 +61,7 @@ def main(argv=None) -> None:
     from components.robot.model import RobotModel, RobotSpec
     from components.world import sample_scene, scene_seed
     from pipeline.engine.keys import derive_seed
-    from pipeline.stages import camera_from_config
+    from pipeline.stages import camera_from_config, ik_restart_seed
     from tests.conftest import compose_config
 
     cfg = compose_config(overrides)
@@ -81,7 +81,7 @@ def main(argv=None) -> None:
         geometry = sample_scene(cfg["environment"], corpus, cfg["scene"]["n_objects"], args.split, seed)
         proposals = propose_grasps(geometry, camera, grasp_params, seed=derive_seed("grasps", "scene_dependence", seed))
         poses = proposals.pose
-        ik = solve_ik(model, poses, IKParams.from_dict({**cfg["ik"], "seed": derive_seed("ik", seed) % (2**31)}))
+        ik = solve_ik(model, poses, IKParams.from_dict({**cfg["ik"], "seed": ik_restart_seed(cfg["ik"])}))
         objects = geometry.object_meshes_world()
         full = make_checker(model, geometry.obstacle_parts() + objects, cfg["collision"])
         _, reason = label(full, q_start, ik.q, ik.ok, poses, snap)

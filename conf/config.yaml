@@ -44,6 +44,7 @@ ik:
   position_tolerance: 0.005
   rotation_tolerance: 0.05
   restarts: 8
+  seed: 0  # of the restart sequence, the same for every scene (a label is a function of its scene)
 
 loss:
   alpha: 0.25

@@ -185,7 +185,7 @@ def _root_schema() -> type:
 
     model, loss, train = _learn_schemas()
     nodes = {"store": StoreSchema, "scene": SceneSchema, "grasps": params_schema(GraspParams, "GraspsSchema"),
-             "ik": params_schema(IKParams, "IKSchema", drop=("seed",)),  # the IK seed derives from keys
+             "ik": params_schema(IKParams, "IKSchema"),  # ik.seed: the restart sequence of every scene
              "loss": loss, "train": train, "evaluate": EvaluateSchema, "model": model, "camera": CameraSchema,
              "render": RenderSchema, "robot": RobotSchema, "corpus": CorpusSchema, "executor": ExecutorSchema}
     spec = [(name, kind, _missing()) for name, kind in (("name", str), ("seed", int), ("device", str), ("baseline", str),

@@ -165,12 +165,20 @@ def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"n_proposals": int(proposals.uv.shape[0])})
 
 
-@register("ik", "2", reads=("ik",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS,
+def ik_restart_seed(ik: dict, purpose: str = "ik") -> int:
+    """The seed of the IK's restart sequence: `ik.seed` alone, the same for every scene (v3 of the ik stage;
+    v2 drew it from each scene's grasps key). So a label is a function of the scene and its grasp, not of
+    a per-scene draw: on varied_tabletop 6.8% of the v2 labels flipped with that draw (docs/experiments.md,
+    session 11), noise no network could learn; and scenes can share one IK batch."""
+    return derive_seed(purpose, int(ik.get("seed", 0))) % (2**31)
+
+
+@register("ik", "3", reads=("ik",), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS,
           dims={"q": ("proposal", "joint"), "*": PROPOSAL})
 def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.robot.ik import IKParams, solve_ik
 
-    ik_params = IKParams.from_dict({**params["ik"], "seed": derive_seed("ik", inputs["grasps"].key) % (2**31)})
+    ik_params = IKParams.from_dict({**params["ik"], "seed": ik_restart_seed(params["ik"])})
     start = time.perf_counter()
     result = solve_ik(robot_model(inputs["scene"], ctx.device), inputs["grasps"]["pose"], ik_params)
     return StageOutput({"q": result.q.astype(np.float32), "ok": result.ok.astype(bool),
@@ -221,13 +229,13 @@ def _check_planner(planner: dict) -> tuple[str, dict]:
 
 
 def _multi_candidates(model, params: dict, ik, grasps):
-    """ik's solution plus K more per grasp, for the multi-solution planners (seeded by the grasps' key, so
-    plan_check and reference see the same candidates)."""
+    """ik's solution plus K more per grasp, for the multi-solution planners (seeded like ik's restarts, by
+    `ik.seed` alone, so plan_check and reference see the same candidates)."""
     from components.planning import candidate_solutions
     from components.robot.ik import IKParams, solve_ik_multi
 
     k = int(params["planner"].get("k", 8))
-    ik_params = IKParams.from_dict({**params["ik"], "seed": derive_seed("ik_multi", grasps.key) % (2**31)})
+    ik_params = IKParams.from_dict({**params["ik"], "seed": ik_restart_seed(params["ik"], "ik_multi")})
     multi = solve_ik_multi(model, grasps["pose"], k, ik_params)
     q_cands, ok_cands = candidate_solutions(ik["q"], ik["ok"], multi.q, multi.ok)
     return q_cands, ok_cands, k, float(multi.seconds)
