@@ -170,12 +170,26 @@ def summarise(manifest_path: Path) -> dict | None:
         "image": f"{camera.get('width')}x{camera.get('height')}", "width": (config.get("model") or {}).get("width"),
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
         "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
-        "training": training_settings(config),
+        "training": ", ".join(p for p in (training_settings(config), older_labels(tasks)) if p),
         "labels": labelled_scenes(tasks),
         "label_noise": float(np.mean(label_noise)) if label_noise else None,
         "seconds": manifest.get("seconds"), "tasks": tasks,
         "blocking": blocking_metrics(tasks),
     }
+
+
+def older_labels(tasks: list[dict]) -> str:
+    """"IK restarts per scene" where the run's labels came from ik version 2 (restarts drawn from each
+    scene's grasps key; version 3 draws one sequence for every scene), so that such a row is named apart
+    from today's ("" for today's labels or where the run has no ik task)."""
+    task = next((t for t in tasks if t["stage"] == "ik"), None)
+    if task is None:
+        return ""
+    try:
+        version = str(_open(task["path"]).attrs.get("version"))
+    except Exception:  # a store that is gone: the row keeps its other fields
+        return ""
+    return "IK restarts per scene" if version in ("1", "2") else ""
 
 
 def labelled_scenes(tasks: list[dict]) -> str:

@@ -248,3 +248,18 @@ def test_learning_curve_projects_the_image_gain_from_its_largest_sizes():
     assert "2400: +2.0 (mean of 2 replicates)" in line
     # without a blanked twin at three sizes there is no trend
     assert image_gain_trends(learning_curves([r for r in rows if not r["blank_depth"] or r["scenes"]["train"] < 600])) == []
+
+
+def test_rows_labelled_by_an_older_ik_are_named_apart(tmp_path):
+    import zarr
+
+    from pipeline.report import older_labels
+
+    tasks = []
+    for version in ("2", "3"):
+        group = zarr.open_group(str(tmp_path / f"ik{version}"), mode="w")
+        group.attrs.update({"stage": "ik", "version": version})
+        tasks.append([{"stage": "scene", "path": "unused"}, {"stage": "ik", "path": str(tmp_path / f"ik{version}")}])
+    assert older_labels(tasks[0]) == "IK restarts per scene"
+    assert older_labels(tasks[1]) == ""
+    assert older_labels([{"stage": "scene", "path": "unused"}]) == ""
