@@ -198,7 +198,9 @@ def main() -> None:
     parser.add_argument("--model-width", type=float, default=0.25)
     parser.add_argument("--batch", type=int, default=5)
     parser.add_argument("--steps", type=int, default=12)
-    parser.add_argument("--threads", type=int, default=os.cpu_count() or 1)
+    from pipeline.engine.task import usable_cores
+
+    parser.add_argument("--threads", type=int, default=usable_cores())  # the cores this process may use
     parser.add_argument("--variants", default=",".join(v for v in ALL if v != "bare_compile"))
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--json", type=Path, default=None)
