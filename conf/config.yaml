@@ -69,6 +69,7 @@ evaluate:
 
 # a multirun's rows: sequential (each its own graph, one after another) | shared (one graph over one store
 # and executor at the sweep's end: artifacts the rows share computed once, their label tasks side by side)
+until: null  # a stage name (or a list): run it and what it reads, nothing downstream (until=encode: labels, no training)
 sweep_rows: sequential
 progress: true  # log lines: per-stage counts done/total and an ETA, every 2 s on a terminal, 10 s into a log file
 

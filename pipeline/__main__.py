@@ -13,6 +13,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
+from pipeline.engine.graph import upstream_of
 from pipeline.engine.execute import ExecutorError, Runtime, TaskFailed, run_tasks, stage_summary, thread_counts
 from pipeline.layout import build_tasks
 from pipeline.schema import plain_config
@@ -40,7 +41,7 @@ def prepare(config: dict, run_dir: Path) -> PreparedRun:
     validate_config(config, robot=False)
     store_cfg = config["store"]
     store = Store(store_cfg["root"], store_cfg.get("storage_options") or {})
-    tasks = build_tasks(config)
+    tasks = cut_at(build_tasks(config), config.get("until"))
     if bool(store_cfg.get("audit", False)) or not all_cached(store, tasks):
         validate_robot(config)  # before the store is touched; needless (and ~4 s) when nothing computes
     store.prepare(clean_tmp_after_s=store_cfg.get("clean_tmp_after_s", 3600))
@@ -51,6 +52,20 @@ def prepare(config: dict, run_dir: Path) -> PreparedRun:
                       aggregate_device=executor.get("train_device"), registry=REGISTRY_REF,
                       **thread_counts(executor))
     return PreparedRun(config, run_dir, store, tasks, runtime)
+
+
+def cut_at(tasks: list, until) -> list:
+    """`until`: a stage name or a list of them (null: every stage); the run computes those stages and what
+    they read, nothing downstream (`until=encode`: the labelled, encoded scenes without training)."""
+    if until in (None, "", []):
+        return tasks
+    names = [until] if isinstance(until, str) else list(until)
+    known = list(dict.fromkeys(t.stage for t in tasks))
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ConfigError(f"until: {', '.join(map(repr, unknown))} is no stage of this run (its stages: "
+                          f"{', '.join(known)})")
+    return upstream_of(tasks, set(names))
 
 
 def run(config: dict, run_dir: Path) -> dict:

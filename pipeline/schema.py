@@ -190,6 +190,7 @@ def _root_schema() -> type:
              "render": RenderSchema, "robot": RobotSchema, "corpus": CorpusSchema, "executor": ExecutorSchema}
     spec = [(name, kind, _missing()) for name, kind in (("name", str), ("seed", int), ("device", str), ("baseline", str),
                                                          ("sweep_rows", str), ("progress", bool))]
+    spec.append(("until", Any, field(default=None)))  # a stage name or a list of them
     spec += [(name, node, field(default_factory=node)) for name, node in nodes.items()]
     # typed per option (their schemas below): each option has its own keys; a user's own environment
     # (components/world/environment.register) brings its own YAML without one

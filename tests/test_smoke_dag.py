@@ -71,6 +71,16 @@ def test_rerun_is_all_cached_and_partial_changes_recompute_only_downstream(smoke
     assert computed == {"train", "evaluate"}
 
 
+def test_until_runs_a_stage_and_what_it_reads_only(smoke):
+    base, store, first = smoke
+    run_pipeline(base / "until", store, "until=[encode,reference]")
+    cut = cc.load_manifest(base / "until")
+    assert cut["metrics"] is None
+    assert {t["stage"] for t in cut["tasks"]} == STAGES - {"train", "evaluate"}
+    kept = [t["key"] for t in first["tasks"] if t["stage"] not in ("train", "evaluate")]
+    assert [t["key"] for t in cut["tasks"]] == kept and all(t["status"] == "cached" for t in cut["tasks"])
+
+
 def test_scenes_are_physical(smoke):
     _, _, manifest = smoke
     for scene in cc.by_scene(manifest, "scene").values():

@@ -116,3 +116,17 @@ def build_tasks(registry: Registry, config: dict, items: list[Item], aggregate_l
         by_aggregate[stage.name] = task
         tasks.append(task)
     return tasks
+
+
+def upstream_of(tasks: list[Task], stages: set[str]) -> list[Task]:
+    """The tasks of `stages` and every task they read, directly or not, in the list's order: a run cut
+    short at those stages (e.g. the labels without training)."""
+    by_id = {(t.stage, t.key): t for t in tasks}
+    keep = {(t.stage, t.key) for t in tasks if t.stage in stages}
+    frontier = list(keep)
+    while frontier:
+        for dep in by_id[frontier.pop()].inputs.values():
+            if dep not in keep:
+                keep.add(dep)
+                frontier.append(dep)
+    return [t for t in tasks if (t.stage, t.key) in keep]

@@ -28,6 +28,7 @@ def _run(tmp_path, *overrides):
     ("device=tpu", "device='tpu'"),
     ("device=cuda:x", "device='cuda:x': must be 'cpu', 'cuda' or 'cuda:N'"),
     ("+executor.train_device=cuda:one", "executor.train_device='cuda:one': must be"),
+    ("until=enocde", "until: 'enocde' is no stage of this run (its stages: scene, "),
 ])
 def test_invalid_values_are_named(tmp_path, override, message):
     proc = _run(tmp_path, override)
