@@ -317,6 +317,9 @@ def _model_name(row: dict) -> str:
     else:
         name = VARIANT_NAMES.get(variant, variant)
     name += f" ({row['training']})" if row.get("training") else ""
+    # an image size other than the cpu scale's (conf/scale/cpu.yaml), so that such a row is told apart
+    default_image = f"{_conf_value('scale/cpu.yaml', 'camera.width')}x{_conf_value('scale/cpu.yaml', 'camera.height')}"
+    name += f" ({row['image']})" if row.get("image") not in (None, default_image) else ""
     return name + (f" (replicate {row['replicate']})" if row.get("replicate") else "")
 
 

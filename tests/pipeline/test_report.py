@@ -190,6 +190,8 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert find_variant(rows, {**full, "training": "", "width": 0.5}, "blind") is wide_blind
     assert find_variant(rows, {**full, "training": "lr cosine"}, "blind") is None
     assert "(loss.alpha=0.5)" in _model_name(full)
+    assert _model_name({**full, "image": "320x240"}).endswith("(loss.alpha=0.5) (320x240)")
+    assert "160x120" not in _model_name({**full, "image": "160x120"})
 
 
 def test_goal_table_says_which_goal_each_row_meets():
