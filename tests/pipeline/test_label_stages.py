@@ -34,6 +34,5 @@ def test_ik_answer_does_not_depend_on_the_scene_key():
     assert a["q"].tobytes() == b["q"].tobytes() and (a["ok"] == b["ok"]).all()
     mixed = solve("scene-c", np.concatenate([goals[20:], goals[:20]]))  # other batch mates, other order
     assert (mixed["ok"] == np.concatenate([a["ok"][20:], a["ok"][:20]])).all()
-    # The seed is a setting: another restart sequence may answer some goals differently, and a
-    # config without `ik.seed` means seed 0.
+    # A config without `ik.seed` (one written before version 3) means seed 0.
     assert (solve("scene-a", goals, {"ik": {"max_iterations": 60, "restarts": 8}})["q"].tobytes() == a["q"].tobytes())
