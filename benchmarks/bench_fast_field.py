@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import sys
 import time
 from pathlib import Path
@@ -29,19 +28,11 @@ VARIANTS = ({"sdf_spacing": 0.01, "sample_edge": 0.003}, {"sdf_spacing": 0.015, 
 def plan_check_jobs(run_dir: str, n_scenes: int) -> list[tuple[dict, dict, np.ndarray]]:
     """The first n plan_check tasks of a finished run: (params, inputs, the run's reachable labels) each, the
     inputs (scene, grasps, ik) opened from the run's store, ready for `STAGES["plan_check"].fn`."""
-    import zarr
-
     import pipeline.stages  # noqa: F401  (registers the stages)
-    from pipeline.engine.store import Store
+    from benchmarks.stored_run import StoredRun
 
-    manifest = json.loads((Path(run_dir) / "manifest.json").read_text())
-    store = Store(manifest["store"])
-    jobs = []
-    for t in [t for t in manifest["tasks"] if t["stage"] == "plan_check"][:n_scenes]:
-        attrs = dict(zarr.open_group(t["path"], mode="r").attrs)
-        inputs = {name: store.open(name, key) for name, key in attrs["inputs"].items()}  # scene, grasps, ik
-        jobs.append((attrs["params"], inputs, np.asarray(store.open("plan_check", t["key"])["reachable"])))
-    return jobs
+    return [(t.params, t.inputs, np.asarray(t.artifact["reachable"]))
+            for t in StoredRun(run_dir).tasks("plan_check", limit=n_scenes)]
 
 
 def main() -> None:

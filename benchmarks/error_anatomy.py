@@ -12,7 +12,6 @@ at the run's validation-tuned threshold (p = 0.5 where it has none)."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -29,40 +28,27 @@ def main() -> None:
     parser.add_argument("--delta", type=float, default=0.004, help="metres the grasp moves along each hand axis")
     args = parser.parse_args()
     import torch
-    import zarr
 
+    from benchmarks.stored_run import StoredRun
     from components.robot.ik import IKParams, solve_ik
-    from pipeline.engine.store import Store
     from pipeline.stages import collision_checker, robot_model
 
     torch.set_num_threads(1)
-    manifest = json.loads((Path(args.run_dir) / "manifest.json").read_text())
-    store = Store(manifest["store"])
-    evaluate = next(t for t in manifest["tasks"] if t["stage"] == "evaluate")
-    group = zarr.open_group(evaluate["path"], mode="r")
+    run = StoredRun(args.run_dir)
+    group = run.artifact("evaluate")
     threshold = (dict(group.attrs)["metrics"].get("tuned") or {}).get("threshold", 0.5)
     p = np.asarray(group["proposals/p"])
     reachable = np.asarray(group["proposals/reachable"], bool)
     reason = np.asarray(group["proposals/reason"])
     right = (p >= threshold) == reachable
 
-    def test_tasks(stage: str) -> list[dict]:
-        return sorted((t for t in manifest["tasks"] if t["stage"] == stage and t.get("split") == "test"),
-                      key=lambda t: t["scene"])
-
-    def inputs_of(task: dict) -> tuple[dict, dict]:
-        attrs = dict(zarr.open_group(task["path"], mode="r").attrs)
-        return attrs, {name: store.open(name.split("@")[0], key) for name, key in attrs["inputs"].items()}
-
     from_start, fragile = [], []
-    for ik_task, prune_task in zip(test_tasks("ik"), test_tasks("prune")):
-        attrs, inputs = inputs_of(ik_task)
-        pose = np.asarray(inputs["grasps"]["pose"])
-        start_only = IKParams.from_dict({**attrs["params"]["ik"], "restarts": 0})
-        from_start.append(solve_ik(robot_model(inputs["scene"]), pose, start_only).ok)
-        _, prune_inputs = inputs_of(prune_task)
-        checker = collision_checker(prune_inputs["scene"], "cpu", {"name": "exact"})
-        stored = np.asarray(zarr.open_group(prune_task["path"], mode="r")["gripper_in_collision"], bool)
+    for ik_task, prune_task in zip(run.tasks("ik", role="test"), run.tasks("prune", role="test")):
+        pose = np.asarray(ik_task.inputs["grasps"]["pose"])
+        start_only = IKParams.from_dict({**ik_task.params["ik"], "restarts": 0})
+        from_start.append(solve_ik(robot_model(ik_task.inputs["scene"]), pose, start_only).ok)
+        checker = collision_checker(prune_task.inputs["scene"], "cpu", {"name": "exact"})
+        stored = np.asarray(prune_task.artifact["gripper_in_collision"], bool)
         flips = np.zeros(len(pose), bool)
         for axis in range(3):
             for sign in (-1.0, 1.0):

@@ -28,14 +28,14 @@ def main() -> None:
     args = parser.parse_args()
     import torch
 
-    from benchmarks.profile_stage import stage_jobs
+    from benchmarks.stored_run import StoredRun
     from components.robot.ik import IKParams, solve_ik
     from pipeline.engine.stage import RunContext
     from pipeline.stages import STAGES, ik_restart_seed, robot_model
 
     torch.set_num_threads(1)
     context = RunContext(device="cpu", num_threads=1)
-    jobs = stage_jobs(args.run_dir, "ik", args.scenes)
+    jobs = [(t.params, t.inputs) for t in StoredRun(args.run_dir).tasks("ik", limit=args.scenes)]
     params = jobs[0][0]
     if any(p["ik"] != params["ik"] for p, _ in jobs):
         raise SystemExit(f"{args.run_dir}: its ik tasks differ in their ik settings; one batch needs one")

@@ -25,7 +25,6 @@ depends on the seed, and the ceiling. Nothing is written to the store."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -77,43 +76,40 @@ def main(argv=None) -> None:
     parser.add_argument("run_dir")
     parser.add_argument("--scenes", type=int, default=100)
     parser.add_argument("--seeds", type=int, default=2, help="IK seeds besides the stored one")
-    parser.add_argument("--split", default="test")
+    parser.add_argument("--split", default="test", help="the scenes' role: train, val or test")
     parser.add_argument("--choice", choices=("first", "nearest"), default="first",
                         help="the IK's rule (first: the ik stage's, the first successful start in order)")
     args = parser.parse_args(argv)
 
+    from benchmarks.stored_run import StoredRun
     from pipeline.engine.keys import derive_seed
     from pipeline.engine.stage import RunContext
-    from pipeline.engine.store import Store
     from pipeline.stages import REGISTRY, ik_restart_seed, robot_model
 
-    manifest = json.loads((Path(args.run_dir) / "manifest.json").read_text())
-    store = Store(manifest["store"])
-    tasks = [t for t in manifest["tasks"] if t["stage"] == "plan_check" and t.get("split") == args.split][:args.scenes]
-    if not tasks:
-        raise SystemExit(f"{args.run_dir}: no plan_check tasks of split {args.split!r} in its manifest")
+    run = StoredRun(args.run_dir)
+    store = run.store
+    tasks = run.tasks("plan_check", role=args.split, limit=args.scenes)
     # The scene-dependent proposals (their label with the own object alone differs), where the run has them.
-    reference = {(t.get("split"), t.get("scene")): t["key"] for t in manifest["tasks"] if t["stage"] == "reference"}
+    reference = {(t.get("split"), t.get("scene")): t["key"] for t in run.manifest["tasks"] if t["stage"] == "reference"}
     plan_check = REGISTRY["plan_check"].fn
     ctx = RunContext(device="cpu", num_threads=1)
     stored_all, reasons, control, control_reasons, dependent, ik_changed, ok_changed = [], [], [], [], [], [], []
     relabelled = [[] for _ in range(args.seeds)]
     started = time.perf_counter()
     for task in tasks:
-        stored = store.open("plan_check", task["key"])
-        inputs = {name: store.open(name.split("@")[0], key) for name, key in stored.attrs["inputs"].items()}
+        stored, inputs = task.artifact, task.inputs
         ik, grasps = inputs["ik"], inputs["grasps"]
         ik_params = ik.attrs["params"]["ik"]
         model = robot_model(inputs["scene"])
         pose = np.asarray(grasps["pose"])
         stored_all.append(np.asarray(stored["reachable"], bool))
         reasons.append(np.asarray(stored["reason"], np.uint8))
-        ref_key = reference.get((task.get("split"), task.get("scene")))
+        ref_key = reference.get((task.row.get("split"), task.row.get("scene")))
         dependent.append(None if ref_key is None else
                          np.asarray(store.open("reference", ref_key)["reachable"], bool) != stored_all[-1])
         # The control first: the stored seed (as the ik stage derives it) must give the stored labels.
         answer = solve(model, pose, ik_params, ik_restart_seed(ik_params), args.choice)
-        out = plan_check(stored.attrs["params"], {**inputs, "ik": answer}, ctx)
+        out = plan_check(task.params, {**inputs, "ik": answer}, ctx)
         control.append(np.asarray(out.arrays["reachable"], bool))
         if args.choice == "nearest":  # the rule's own answer and labels are the reference of the flips
             q0, ok0 = answer["q"], answer["ok"]
@@ -126,7 +122,7 @@ def main(argv=None) -> None:
             q, ok = answer["q"], answer["ok"]
             changed |= (ok != ok0) | (ok & ok0 & (np.abs(q - q0).max(axis=1) > 1e-3))
             ok_diff |= ok != ok0
-            out = plan_check(stored.attrs["params"], {**inputs, "ik": answer}, ctx)
+            out = plan_check(task.params, {**inputs, "ik": answer}, ctx)
             relabelled[r].append(np.asarray(out.arrays["reachable"], bool))
         ik_changed.append(changed)
         ok_changed.append(ok_diff)

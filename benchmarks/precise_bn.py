@@ -11,7 +11,6 @@ ways (the first line reproduces the run's own evaluate). Nothing is written to t
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -29,20 +28,19 @@ def main() -> None:
     import torch
     import zarr
 
+    from benchmarks.stored_run import StoredRun
     from components.evaluate.metrics import binary_metrics
     from components.evaluate.ranking import accuracy_threshold, auroc
     from components.learn.encode import blank_depth_channel
     from components.learn.train import _resolve_model, load_state_dict_bytes, predict_proba
 
     torch.set_num_threads(1)
-    manifest = json.loads((Path(args.run_dir) / "manifest.json").read_text())
-    trained = zarr.open_group(next(t for t in manifest["tasks"] if t["stage"] == "train")["path"], mode="r")
+    run = StoredRun(args.run_dir)
+    trained = run.artifact("train")
     attrs = dict(trained.attrs)
 
     def scenes(role: str, n: int | None = None):
-        tasks = sorted((t for t in manifest["tasks"] if t["stage"] == "encode" and t.get("role", t.get("split")) == role),
-                       key=lambda t: t["scene"])[:n]
-        groups = [zarr.open_group(t["path"], mode="r") for t in tasks]
+        groups = [zarr.open_group(row["path"], mode="r") for row in run.rows("encode", role=role, limit=n)]
         x = np.stack([np.asarray(g["x"]) for g in groups])
         if attrs.get("blank_depth"):
             blank_depth_channel(x)

@@ -9,31 +9,12 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import json
 import pstats
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-
-def stage_jobs(run_dir: str, stage: str, n: int) -> list[tuple[dict, dict]]:
-    """(params, inputs) of the first n tasks of `stage` in a finished run, inputs opened from its store."""
-    import zarr
-
-    from pipeline.engine.store import Store
-
-    manifest = json.loads((Path(run_dir) / "manifest.json").read_text())
-    store = Store(manifest["store"])
-    jobs = []
-    for task in [t for t in manifest["tasks"] if t["stage"] == stage][:n]:
-        attrs = dict(zarr.open_group(task["path"], mode="r").attrs)
-        inputs = {name: store.open(name.split("@")[0], key) for name, key in attrs["inputs"].items()}
-        jobs.append((attrs["params"], inputs))
-    if not jobs:
-        raise SystemExit(f"{run_dir}: no {stage!r} tasks in its manifest")
-    return jobs
 
 
 def main() -> None:
@@ -46,12 +27,13 @@ def main() -> None:
     args = parser.parse_args()
     import torch
 
+    from benchmarks.stored_run import StoredRun
     from pipeline.engine.stage import RunContext
     from pipeline.stages import STAGES
 
     torch.set_num_threads(1)
     context = RunContext(device="cpu", num_threads=1, log_dir=None, work_dir=None)
-    jobs = stage_jobs(args.run_dir, args.stage, args.scenes + 1)
+    jobs = [(t.params, t.inputs) for t in StoredRun(args.run_dir).tasks(args.stage, limit=args.scenes + 1)]
     STAGES[args.stage].fn(*jobs[0], context)  # warm: not part of a task's cost in a long-lived worker
     jobs = jobs[1:] or jobs
     profile = cProfile.Profile()

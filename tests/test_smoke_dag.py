@@ -81,6 +81,29 @@ def test_until_runs_a_stage_and_what_it_reads_only(smoke):
     assert [t["key"] for t in cut["tasks"]] == kept and all(t["status"] == "cached" for t in cut["tasks"])
 
 
+def test_benchmarks_reopen_a_stored_task_as_the_engine_ran_it(smoke):
+    """benchmarks/stored_run.py hands a stage function the params and inputs a task ran with: plan_check run
+    again on them gives the stored labels, so a benchmark that re-runs a stage measures the run's own work."""
+    from benchmarks.stored_run import StoredRun
+    from pipeline.engine.stage import RunContext
+    from pipeline.stages import STAGES
+
+    base, _, manifest = smoke
+    run = StoredRun(base / "run1")
+    test_rows = [t for t in manifest["tasks"] if t["stage"] == "plan_check" and t["role"] == "test"]
+    assert [t["scene"] for t in run.rows("plan_check", role="test")] == sorted(t["scene"] for t in test_rows)
+    task = run.tasks("plan_check", role="test", limit=1)[0]
+    assert set(task.inputs) == {"scene", "grasps", "ik", "prune"}
+    out = STAGES["plan_check"].fn(task.params, task.inputs, RunContext(device="cpu", num_threads=1))
+    for name in ("reachable", "reason"):
+        np.testing.assert_array_equal(out.arrays[name], np.asarray(task.artifact[name]))
+    assert {t["role"] for t in run.rows("encode", role="val")} == {"val"}
+    with pytest.raises(SystemExit, match="no 'nonesuch' tasks"):
+        run.rows("nonesuch")
+    with pytest.raises(SystemExit, match="manifest.json"):
+        StoredRun(base / "no_such_run")
+
+
 def test_scenes_are_physical(smoke):
     _, _, manifest = smoke
     for scene in cc.by_scene(manifest, "scene").values():
