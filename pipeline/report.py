@@ -178,18 +178,26 @@ def summarise(manifest_path: Path) -> dict | None:
     }
 
 
+# Stage versions that changed the labels: a row made before one is named for what changed, so that it
+# stands apart from today's rows. A later label change adds its (stage, first new version, name) here.
+LABEL_CHANGES = (("ik", 3, "IK restarts per scene"),)  # v3: one restart sequence for every scene
+
+
 def older_labels(tasks: list[dict]) -> str:
-    """"IK restarts per scene" where the run's labels came from ik version 2 (restarts drawn from each
-    scene's grasps key; version 3 draws one sequence for every scene), so that such a row is named apart
-    from today's ("" for today's labels or where the run has no ik task)."""
-    task = next((t for t in tasks if t["stage"] == "ik"), None)
-    if task is None:
-        return ""
-    try:
-        version = str(_open(task["path"]).attrs.get("version"))
-    except Exception:  # a store that is gone: the row keeps its other fields
-        return ""
-    return "IK restarts per scene" if version in ("1", "2") else ""
+    """The names of the label changes (LABEL_CHANGES) that a run's artifacts predate, joined ("" for
+    today's labels, or where the run lacks the stage or its store is gone)."""
+    names = []
+    for stage, since, name in LABEL_CHANGES:
+        task = next((t for t in tasks if t["stage"] == stage), None)
+        if task is None:
+            continue
+        try:
+            version = int(_open(task["path"]).attrs.get("version"))
+        except Exception:  # a store that is gone, or no version: the row keeps its other fields
+            continue
+        if version < since:
+            names.append(name)
+    return ", ".join(names)
 
 
 def labelled_scenes(tasks: list[dict]) -> str:

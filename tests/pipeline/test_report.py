@@ -252,16 +252,23 @@ def test_learning_curve_projects_the_image_gain_from_its_largest_sizes():
     assert image_gain_trends(learning_curves([r for r in rows if not r["blank_depth"] or r["scenes"]["train"] < 600])) == []
 
 
-def test_rows_labelled_by_an_older_ik_are_named_apart(tmp_path):
+def test_rows_labelled_by_an_older_ik_are_named_apart(tmp_path, monkeypatch):
     import zarr
 
+    import pipeline.report as report
     from pipeline.report import older_labels
 
-    tasks = []
-    for version in ("2", "3"):
-        group = zarr.open_group(str(tmp_path / f"ik{version}"), mode="w")
-        group.attrs.update({"stage": "ik", "version": version})
-        tasks.append([{"stage": "scene", "path": "unused"}, {"stage": "ik", "path": str(tmp_path / f"ik{version}")}])
-    assert older_labels(tasks[0]) == "IK restarts per scene"
-    assert older_labels(tasks[1]) == ""
-    assert older_labels([{"stage": "scene", "path": "unused"}]) == ""
+    def artifact(stage: str, version: str) -> dict:
+        path = str(tmp_path / f"{stage}{version}")
+        zarr.open_group(path, mode="w").attrs.update({"stage": stage, "version": version})
+        return {"stage": stage, "path": path}
+
+    scene = {"stage": "scene", "path": "unused"}
+    assert older_labels([scene, artifact("ik", "1")]) == "IK restarts per scene"
+    assert older_labels([scene, artifact("ik", "2")]) == "IK restarts per scene"
+    assert older_labels([scene, artifact("ik", "3")]) == ""
+    assert older_labels([scene]) == ""
+    # a later label change names the rows before it too, beside the earlier change where a row predates both
+    monkeypatch.setattr(report, "LABEL_CHANGES", report.LABEL_CHANGES + (("plan_check", 9, "older planner"),))
+    assert older_labels([artifact("ik", "2"), artifact("plan_check", "8")]) == "IK restarts per scene, older planner"
+    assert older_labels([artifact("ik", "3"), artifact("plan_check", "9")]) == ""
