@@ -24,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pipeline.predict", description=__doc__.split("\n")[0])
     parser.add_argument("--checkpoint", required=True, type=Path, help="a train artifact folder")
     parser.add_argument("--depth", required=True, type=Path, help=".npy in metres or .png in millimetres")
-    parser.add_argument("--proposals", required=True, type=Path, help=".parquet or .csv: u, v, theta, sigma, nx, ny, nz")
+    parser.add_argument("--proposals", required=True, type=Path, help=".parquet or .csv: u, v, theta, sigma, nx, ny, nz (and q0..q{J-1}, ik_ok: each "
+                        "goal's IK solution, for a model trained with model.ik_channels)")
     parser.add_argument("--out", type=Path, default=None, help="CSV of the proposals with a column p (default: stdout)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threshold", default="calibrated",

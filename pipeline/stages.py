@@ -440,9 +440,11 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
     from components.learn.params import TrainParams
 
     model = params["model"]
-    unknown = sorted(set(model) - {"name", "width", "blank_depth", *MODEL_ARCHITECTURE_KEYS})
+    unknown = sorted(set(model) - {"name", "width", "blank_depth", "ik_channels", *MODEL_ARCHITECTURE_KEYS})
     if unknown:
         raise ValueError(f"model: unknown key(s) {', '.join(map(repr, unknown))}")
+    if not isinstance(model.get("ik_channels", False), bool):
+        raise ValueError(f"model.ik_channels must be true or false, got {model['ik_channels']!r}")
     architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
     train = {k: v for k, v in params["train"].items() if k not in ("replicate", "keep_best", "patience")}
     replicate = params["train"].get("replicate", 0)
@@ -459,6 +461,23 @@ def _reads_reasons(params: dict) -> bool:
     return bool((params.get("train") or {}).get("reason_weight", 0))
 
 
+def _reads_ik(params: dict) -> bool:
+    """optional_inputs predicate: does the model take each proposal's IK solution (`+model.ik_channels=true`)?
+    train sees the model subtree; evaluate sees it through _evaluate_params."""
+    return bool((params.get("model") or {}).get("ik_channels", False) or params.get("model.ik_channels", False))
+
+
+def _with_ik_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
+    """x [N, 8, H, W] with each scene's IK channels appended ([N, 8 + J + 1, H, W]; encode.ik_channels),
+    the scenes in _stack's order (encode@role/ names sorted)."""
+    from components.learn.encode import ik_channels
+
+    positions = sorted(n.split("/", 1)[1] for n in inputs if n.startswith(f"encode@{role}/"))
+    extra = [ik_channels(x.shape[2:], inputs[f"grasps@{role}/{p}"]["uv"], inputs[f"ik@{role}/{p}"]["q"],
+                         inputs[f"ik@{role}/{p}"]["ok"]) for p in positions]
+    return np.concatenate([x, np.stack(extra)], axis=1)
+
+
 def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
     """[N, H, W] uint8: each training scene's plan_check reason at its proposals' pixels (0 elsewhere), the
     scenes in _stack's order."""
@@ -472,7 +491,8 @@ def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
 
 
 @register("train", "3", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
-          optional_inputs={"grasps@train": _reads_reasons, "plan_check@train": _reads_reasons},
+          optional_inputs={"grasps@train": lambda p: _reads_reasons(p) or _reads_ik(p), "plan_check@train": _reads_reasons,
+                           "ik@train": _reads_ik, "grasps@val": _reads_ik, "ik@val": _reads_ik},
           per_item=False, resumable=True,
           dims={"checkpoint": ("byte",), "history/*": ("epoch",)})
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
@@ -490,6 +510,10 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         blank_depth_channel(x)
         if val is not None:
             blank_depth_channel(val[0])
+    if _reads_ik(params):  # `+model.ik_channels=true`: each proposal's IK solution as input channels
+        x = _with_ik_channels(x, inputs, "train")
+        if val is not None:
+            val = (_with_ik_channels(val[0], inputs, "val"), *val[1:])
     # The seed follows the training set's keys and the experiment seed, nothing global. `+train.replicate=N`
     # (absent from the config, so default keys stay) retrains the same data from another initialisation and
     # batch order: the run-to-run spread of a row.
@@ -541,9 +565,19 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
     return {k: (None if v is None else np.concatenate(v) if v else np.zeros(0)) for k, v in out.items()}
 
 
-@register("evaluate", "5", reads=("evaluate",),
+def _evaluate_params(params: dict) -> dict:
+    """evaluate's params: its own subtree, and `model.ik_channels` only where set (the model's inputs then
+    include each proposal's IK solution, so evaluate reads the ik artifacts); other keys stay as they were."""
+    out = {"evaluate": params["evaluate"]}
+    if (params.get("model") or {}).get("ik_channels", False):
+        out["model.ik_channels"] = True
+    return out
+
+
+@register("evaluate", "5", reads=("evaluate", "model"),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
-          per_item=False,
+          optional_inputs={"ik@test": _reads_ik, "ik@val": _reads_ik, "grasps@val": _reads_ik},
+          key_params=_evaluate_params, per_item=False,
           dims={"p": ("scene", *PIXELS), "proposals/*": PROPOSAL})
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.breakdown import proposal_breakdown
@@ -560,6 +594,8 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         x, y, mask = _stack(inputs, prefix)
         if trained.attrs.get("blank_depth"):
             blank_depth_channel(x)
+        if _reads_ik(params):
+            x = _with_ik_channels(x, inputs, prefix.split("@")[1].rstrip("/"))
         return predict_proba(state, trained.attrs["model"], x, device=ctx.device), y, mask
 
     p, y, mask = predict("encode@test/")

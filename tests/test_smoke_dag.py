@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -102,6 +101,33 @@ def test_benchmarks_reopen_a_stored_task_as_the_engine_ran_it(smoke):
         run.rows("nonesuch")
     with pytest.raises(SystemExit, match="manifest.json"):
         StoredRun(base / "no_such_run")
+
+
+def test_ik_channels_give_the_model_each_proposals_ik_solution(smoke):
+    """`+model.ik_channels=true` retrains on the same labels with 8 + J + 1 input channels, evaluate reads
+    the ik artifacts, and the predictor given a test scene's IK solutions reproduces evaluate's scores."""
+    from components.learn.predictor import Proposals, ReachabilityPredictor
+
+    base, store, first = smoke
+    run_pipeline(base / "ik_channels", store, "+model.ik_channels=true")
+    manifest = cc.load_manifest(base / "ik_channels")
+    assert {t["stage"] for t in manifest["tasks"] if t["status"] == "computed"} == {"train", "evaluate"}
+    train = cc.open_group(cc.artifacts(manifest, "train")[0]["path"])
+    assert train.attrs["model"]["in_channels"] == 8 + 7 + 1
+    evaluate = cc.open_group(cc.artifacts(manifest, "evaluate")[0]["path"])
+    assert any(name.startswith("ik@test/") for name in evaluate.attrs["inputs"])
+    assert manifest["metrics"]["accuracy"] is not None
+    # the default run's evaluate key does not read the model subtree
+    assert cc.artifacts(first, "evaluate")[0]["key"] != cc.artifacts(manifest, "evaluate")[0]["key"]
+    assert not any(name.startswith("ik@") for name in cc.open_group(cc.artifacts(first, "evaluate")[0]["path"]).attrs["inputs"])
+    grasps, ik, render = (cc.by_scene(manifest, stage)[("test", 0)] for stage in ("grasps", "ik", "render"))
+    q, ok = np.asarray(ik["q"]), np.asarray(ik["ok"], bool)
+    proposals = Proposals(np.asarray(grasps["uv"]), np.asarray(grasps["theta"]), np.asarray(grasps["sigma"]),
+                          np.asarray(grasps["normal"]), q, ok)
+    predictor = ReachabilityPredictor.from_checkpoint(cc.artifacts(manifest, "train")[0]["path"])
+    p = predictor.predict(np.asarray(render["depth"]), proposals)
+    scene = np.asarray(evaluate["proposals/scene"])
+    np.testing.assert_allclose(p, np.asarray(evaluate["proposals/p"])[scene == 0], atol=1e-5)
 
 
 def test_scenes_are_physical(smoke):
@@ -239,8 +265,6 @@ def test_report_is_generated_from_the_manifest(smoke, tmp_path):
 
 
 def test_artifacts_open_in_xarray_and_the_manifest_validates(smoke):
-    import json
-
     import xarray as xr
 
     from tests.conftest import manifest_schema_errors

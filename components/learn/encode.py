@@ -115,3 +115,30 @@ def encode_scene(depth, uv, theta, sigma, normal, reachable) -> EncodedScene:
     mask = np.zeros((h, w), dtype=bool)
     mask[v, u] = True
     return EncodedScene(x=x, y=y, mask=mask)
+
+
+def ik_channels(shape: tuple[int, int], uv, q, ok) -> np.ndarray:
+    """[J + 1, H, W] float32: each proposal's IK solution at its pixel, q / pi per joint (J channels), and 1
+    where IK solved the goal (the last channel); 0 elsewhere and for unsolved goals.
+
+    The extra input of `model.ik_channels`: the configuration the snap path ends in, which the proposal's
+    own values give only through an IK map the network would otherwise have to learn. It costs one batched
+    IK solve per scene at prediction time (no planner); the collisions along the path remain the scene's.
+    uv: [m, 2] int (column u, row v), within the image; q: [m, J] rad; ok: [m] bool."""
+    h, w = shape
+    uv = np.asarray(uv, dtype=np.int64).reshape(-1, 2)
+    m = len(uv)
+    q = np.asarray(q, dtype=np.float32)
+    if q.ndim != 2 or q.shape[0] != m or q.shape[1] < 1:
+        raise ValueError(f"q must have shape (m, J) with m = {m} proposals, got {q.shape}")
+    ok = _as_array("ik ok", ok, np.bool_, (m,))
+    if not np.all(np.isfinite(q[ok])):
+        raise ValueError("q contains NaN or inf for a solved goal")
+    u, v = uv[:, 0], uv[:, 1]
+    if m and (u.min() < 0 or u.max() >= w or v.min() < 0 or v.max() >= h):
+        raise ValueError(f"uv lies outside the {w}x{h} image")
+    out = np.zeros((q.shape[1] + 1, h, w), dtype=np.float32)
+    solved = np.flatnonzero(ok)
+    out[:-1, v[solved], u[solved]] = (q[solved] / np.pi).T
+    out[-1, v[solved], u[solved]] = 1.0
+    return out

@@ -34,9 +34,10 @@ def epoch_line(entry: dict, max_epochs: int | None) -> str:
 
 
 def check_scene_arrays(x: np.ndarray, y: np.ndarray, mask: np.ndarray, name: str = "train") -> None:
-    """Shapes and dtypes of a stack of encoded scenes: x [N, 8, H, W] float32, y [N, H, W] uint8, mask bool."""
-    if not isinstance(x, np.ndarray) or x.ndim != 4 or x.shape[1] != N_CHANNELS:
-        raise ValueError(f"{name} x must be a numpy array [N, {N_CHANNELS}, H, W], got "
+    """Shapes and dtypes of a stack of encoded scenes: x [N, C, H, W] float32 (the encoding's 8 channels, then
+    any extra input channels, e.g. model.ik_channels'), y [N, H, W] uint8, mask bool."""
+    if not isinstance(x, np.ndarray) or x.ndim != 4 or x.shape[1] < N_CHANNELS:
+        raise ValueError(f"{name} x must be a numpy array [N, C >= {N_CHANNELS}, H, W], got "
                          f"{getattr(x, 'shape', type(x))}")
     n, _, h, w = x.shape
     if n == 0:

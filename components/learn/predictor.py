@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from components.learn.encode import blank_depth_channel, encode_scene
+from components.learn.encode import N_CHANNELS, blank_depth_channel, encode_scene, ik_channels
 from components.learn.train import build_model, load_state_dict_bytes
 
 PROPOSAL_COLUMNS = ("u", "v", "theta", "sigma", "nx", "ny", "nz")
@@ -20,6 +20,9 @@ class Proposals:
     theta: np.ndarray  # [m] float32
     sigma: np.ndarray  # [m] float32
     normal: np.ndarray  # [m, 3] float32, camera frame
+    # each goal's IK solution, for a model trained with `model.ik_channels` (table columns q0..q{J-1}, ik_ok)
+    q: np.ndarray | None = None  # [m, J] float32 rad
+    ik_ok: np.ndarray | None = None  # [m] bool: IK solved the goal
 
     @classmethod
     def from_table(cls, table, source: str = "proposals") -> "Proposals":
@@ -38,7 +41,20 @@ class Proposals:
                 raise ValueError(f"{source}: column {c!r} must hold integer pixel indices")
         uv = np.stack([values["u"], values["v"]], axis=1).astype(np.int32)
         normal = np.stack([values["nx"], values["ny"], values["nz"]], axis=1)
-        return cls(uv, values["theta"].astype(np.float32), values["sigma"].astype(np.float32), normal.astype(np.float32))
+        q = ik_ok = None
+        joints = [f"q{j}" for j in range(len(columns)) if f"q{j}" in columns]
+        if joints or "ik_ok" in columns:
+            if "ik_ok" not in columns or not joints or joints != [f"q{j}" for j in range(len(joints))]:
+                raise ValueError(f"{source}: IK columns need q0..q{{J-1}} without gaps and ik_ok, got "
+                                 f"{[c for c in columns if c == 'ik_ok' or c in joints]}")
+            ik_ok = np.asarray(table["ik_ok"]).astype(bool)
+            q = np.stack([np.asarray(table[c], dtype=np.float64) for c in joints], axis=1).astype(np.float32)
+            bad = np.flatnonzero(~np.isfinite(q[ik_ok]).all(axis=1))
+            if bad.size:
+                raise ValueError(f"{source}: a q column has NaN or infinite values at a solved goal "
+                                 f"(row {np.flatnonzero(ik_ok)[bad[0]]})")
+        return cls(uv, values["theta"].astype(np.float32), values["sigma"].astype(np.float32), normal.astype(np.float32),
+                   q, ik_ok)
 
     def __len__(self) -> int:
         return len(self.uv)
@@ -79,10 +95,17 @@ class ReachabilityPredictor:
             raise ValueError("depth has NaN or infinite values (use 0 for no return)")
         encoded = encode_scene(depth, proposals.uv, proposals.theta, proposals.sigma, proposals.normal,
                                np.zeros(len(proposals), dtype=bool))
+        x = encoded.x
         if self.blank_depth:  # as the train and evaluate stages feed a depth-blanked baseline
-            blank_depth_channel(encoded.x)
+            blank_depth_channel(x)
+        extra = int(self.model_config.get("in_channels", N_CHANNELS)) - N_CHANNELS
+        if extra > 0:  # trained with model.ik_channels: J joint channels and the solved flag
+            if proposals.q is None or proposals.ik_ok is None or proposals.q.shape[1] != extra - 1:
+                raise ValueError(f"this model reads each proposal's IK solution (trained with model.ik_channels): "
+                                 f"give the proposals columns q0..q{extra - 2} (rad) and ik_ok")
+            x = np.concatenate([x, ik_channels(depth.shape, proposals.uv, proposals.q, proposals.ik_ok)])
         with torch.no_grad():
-            x = torch.from_numpy(encoded.x[None]).to(self.device)
+            x = torch.from_numpy(x[None]).to(self.device)
             p = torch.sigmoid(self.model(x)[0, 0]).cpu().numpy()
         return p[proposals.uv[:, 1], proposals.uv[:, 0]].astype(np.float32)
 

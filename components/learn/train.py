@@ -202,6 +202,8 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     check_scene_arrays(x, y, mask, "train")
     if val is not None:
         check_scene_arrays(*val, name="val")  # its H, W may differ from the training set's: the net is an FCN
+        if val[0].shape[1] != x.shape[1]:
+            raise ValueError(f"val x has {val[0].shape[1]} channels, train x {x.shape[1]}: they must be encoded alike")
     if keep_best and val is None:
         raise ValueError("keep_best=True needs validation scenes (val=...) to choose the best epoch")
     if patience is not None and (not keep_best or isinstance(patience, bool) or int(patience) != patience

@@ -272,3 +272,21 @@ def test_rows_labelled_by_an_older_ik_are_named_apart(tmp_path, monkeypatch):
     monkeypatch.setattr(report, "LABEL_CHANGES", report.LABEL_CHANGES + (("plan_check", 9, "older planner"),))
     assert older_labels([artifact("ik", "2"), artifact("plan_check", "8")]) == "IK restarts per scene, older planner"
     assert older_labels([artifact("ik", "3"), artifact("plan_check", "9")]) == ""
+
+
+def test_ik_channel_rows_meet_baselines_that_read_the_ik_channels_too():
+    from pipeline.report import _baseline_variant, find_variant
+
+    def variant(name: str, blank_depth: bool = False) -> dict:
+        row = _row("varied_tabletop", train=1200, blank_depth=blank_depth)
+        row.update(network=name, variant="blind" if blank_depth else name)
+        return row
+
+    full, plain_full = variant("fcn_pixel_ik"), variant("fcn_pixel")
+    cf, plain_cf = variant("context_free_ik"), variant("context_free")
+    blind, plain_blind = variant("fcn_pixel_ik", blank_depth=True), variant("fcn_pixel", blank_depth=True)
+    rows = [plain_full, plain_cf, plain_blind, full, cf, blind]
+    assert _baseline_variant(full, "context_free") == "context_free_ik"
+    assert find_variant(rows, full, "context_free_ik") is cf
+    assert find_variant(rows, full, "blind") is blind and find_variant(rows, plain_full, "blind") is plain_blind
+    assert find_variant(rows, plain_full, _baseline_variant(plain_full, "context_free")) is plain_cf

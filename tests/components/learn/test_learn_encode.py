@@ -101,3 +101,20 @@ def test_blank_depth_channel_zeroes_depth_only_for_one_image_and_a_batch():
         np.testing.assert_array_equal(x[..., 1:, :, :], before[..., 1:, :, :])
     with pytest.raises(ValueError, match=r"\[\.\.\., 8, H, W\]"):
         blank_depth_channel(np.zeros((7, 3, 4), np.float32))
+
+
+def test_ik_channels_hold_each_solved_goal_at_its_pixel():
+    from components.learn.encode import ik_channels
+
+    uv = np.array([[0, 0], [3, 2], [1, 1]])
+    q = np.array([[np.pi, -np.pi / 2], [1.0, 2.0], [0.5, 0.5]], dtype=np.float32)
+    out = ik_channels((3, 4), uv, q, np.array([True, False, True]))
+    assert out.shape == (3, 3, 4) and out.dtype == np.float32
+    np.testing.assert_allclose(out[:, 0, 0], [1.0, -0.5, 1.0])  # q / pi, then solved
+    np.testing.assert_array_equal(out[:, 2, 3], 0.0)  # unsolved: nothing, as at pixels without a proposal
+    np.testing.assert_allclose(out[:, 1, 1], [0.5 / np.pi, 0.5 / np.pi, 1.0])
+    assert np.count_nonzero(out[-1]) == 2
+    with pytest.raises(ValueError, match="q must have shape"):
+        ik_channels((3, 4), uv, q[:2], np.ones(3, bool))
+    with pytest.raises(ValueError, match="outside the 4x3 image"):
+        ik_channels((3, 4), [[4, 0]], q[:1], np.ones(1, bool))

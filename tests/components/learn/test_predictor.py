@@ -160,3 +160,37 @@ def test_cli_uses_the_calibrated_threshold_of_the_models_evaluation(tmp_path_fac
     wrong = _predict_cli(path, tmp_path, "--evaluate", str(store.path("evaluate", "other")))
     assert wrong.returncode == 2 and "evaluated train artifact another-model, not k" in wrong.stderr
     assert _predict_cli(path, tmp_path, "--threshold", "1.5").returncode == 2
+
+
+def test_a_model_with_ik_channels_reads_each_proposals_ik_solution(tmp_path):
+    """A model trained with model.ik_channels (8 + J + 1 input channels) takes the proposals' IK solutions
+    (columns q0..q{J-1}, ik_ok), encoded as the train and evaluate stages encode them, and names them when
+    they are missing."""
+    from components.learn.encode import ik_channels
+
+    torch.manual_seed(0)
+    model = VGG16FCN(in_channels=8 + 7 + 1, width=0.0625)
+    store = Store(tmp_path / "store")
+    store.prepare()
+    blob = np.frombuffer(state_dict_to_bytes(model.state_dict()), dtype=np.uint8)
+    path = store.write("train", "ik", StageOutput({"checkpoint": blob}, {"model": model.config()}), {"stage": "train"})
+    depth, table = _scene()
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-2, 2, (len(table), 7))
+    ok = rng.random(len(table)) < 0.7
+    with_ik = table.assign(**{f"q{j}": q[:, j] for j in range(7)}, ik_ok=ok)
+    predictor = ReachabilityPredictor.from_checkpoint(path)
+    proposals = Proposals.from_table(with_ik)
+    p = predictor.predict(depth, proposals)
+    encoded = encode_scene(depth, proposals.uv, proposals.theta, proposals.sigma, proposals.normal, np.zeros(len(table), bool))
+    x = np.concatenate([encoded.x, ik_channels(depth.shape, proposals.uv, q, ok)])
+    full = predict_proba(model, None, x[None])[0]
+    np.testing.assert_allclose(p, full[proposals.uv[:, 1], proposals.uv[:, 0]], atol=1e-6)
+    moved = with_ik.assign(q0=with_ik["q0"] + 0.5)
+    assert not np.allclose(p, predictor.predict(depth, Proposals.from_table(moved)), atol=1e-6)
+    with pytest.raises(ValueError, match="q0..q6"):
+        predictor.predict(depth, Proposals.from_table(table))
+    with pytest.raises(ValueError, match="without gaps and ik_ok"):
+        Proposals.from_table(with_ik.drop(columns=["ik_ok"]))
+    with pytest.raises(ValueError, match="without gaps"):
+        Proposals.from_table(with_ik.drop(columns=["q3"]))
