@@ -463,8 +463,8 @@ def _reads_reasons(params: dict) -> bool:
 
 def _reads_ik(params: dict) -> bool:
     """optional_inputs predicate: does the model take each proposal's IK solution (`+model.ik_channels=true`)?
-    train sees the model subtree; evaluate sees it through _evaluate_params."""
-    return bool((params.get("model") or {}).get("ik_channels", False) or params.get("model.ik_channels", False))
+    train's params hold the whole model subtree, evaluate's only this key (_evaluate_params)."""
+    return bool((params.get("model") or {}).get("ik_channels", False))
 
 
 def _with_ik_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
@@ -568,10 +568,7 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
 def _evaluate_params(params: dict) -> dict:
     """evaluate's params: its own subtree, and `model.ik_channels` only where set (the model's inputs then
     include each proposal's IK solution, so evaluate reads the ik artifacts); other keys stay as they were."""
-    out = {"evaluate": params["evaluate"]}
-    if (params.get("model") or {}).get("ik_channels", False):
-        out["model.ik_channels"] = True
-    return out
+    return {"evaluate": params["evaluate"], **({"model": {"ik_channels": True}} if _reads_ik(params) else {})}
 
 
 @register("evaluate", "5", reads=("evaluate", "model"),
@@ -590,15 +587,15 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     trained = inputs["train"]
     state = load_state_dict_bytes(trained["checkpoint"].tobytes())
 
-    def predict(prefix: str):
-        x, y, mask = _stack(inputs, prefix)
+    def predict(role: str):
+        x, y, mask = _stack(inputs, f"encode@{role}/")
         if trained.attrs.get("blank_depth"):
             blank_depth_channel(x)
         if _reads_ik(params):
-            x = _with_ik_channels(x, inputs, prefix.split("@")[1].rstrip("/"))
+            x = _with_ik_channels(x, inputs, role)
         return predict_proba(state, trained.attrs["model"], x, device=ctx.device), y, mask
 
-    p, y, mask = predict("encode@test/")
+    p, y, mask = predict("test")
     metrics = binary_metrics(p, y, mask, threshold=cfg["threshold"]).to_dict()
     metrics["auroc"] = auroc(p, y, mask)
     metrics["average_precision"] = average_precision(p, y, mask)
@@ -621,7 +618,7 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     if vectors["reference"] is not None:
         arrays["proposals/reference"] = vectors["reference"]
     if any(name.startswith("encode@val/") for name in inputs):
-        p_val, y_val, mask_val = predict("encode@val/")
+        p_val, y_val, mask_val = predict("val")
         rule = {"min_predicted": int(cfg.get("min_predicted", 1)), "confidence_z": float(cfg.get("confidence_z", 0.0))}
         calibration = calibrate_threshold(p_val, y_val, mask_val, target_safety=cfg["target_safety"], **rule)
         calibrated = {"target_safety": cfg["target_safety"], "threshold": calibration.threshold,
