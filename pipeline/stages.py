@@ -440,11 +440,16 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
     from components.learn.params import TrainParams
 
     model = params["model"]
-    unknown = sorted(set(model) - {"name", "width", "blank_depth", "ik_channels", *MODEL_ARCHITECTURE_KEYS})
+    unknown = sorted(set(model) - {"name", "width", "blank_depth", "ik_channels", "path_channels",
+                                   *MODEL_ARCHITECTURE_KEYS})
     if unknown:
         raise ValueError(f"model: unknown key(s) {', '.join(map(repr, unknown))}")
-    if not isinstance(model.get("ik_channels", False), bool):
-        raise ValueError(f"model.ik_channels must be true or false, got {model['ik_channels']!r}")
+    for flag in ("ik_channels", "path_channels"):
+        if not isinstance(model.get(flag, False), bool):
+            raise ValueError(f"model.{flag} must be true or false, got {model[flag]!r}")
+    if model.get("path_channels", False) and not model.get("ik_channels", False):
+        raise ValueError("model.path_channels needs model.ik_channels=true (the path ends in each goal's IK "
+                         "solution, and the IK channels say which goals have one)")
     architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
     train = {k: v for k, v in params["train"].items() if k not in ("replicate", "keep_best", "patience")}
     replicate = params["train"].get("replicate", 0)
@@ -465,6 +470,31 @@ def _reads_ik(params: dict) -> bool:
     """optional_inputs predicate: does the model take each proposal's IK solution (`+model.ik_channels=true`)?
     train's params hold the whole model subtree, evaluate's only this key (_evaluate_params)."""
     return bool((params.get("model") or {}).get("ik_channels", False))
+
+
+def _reads_path(params: dict) -> bool:
+    """optional_inputs predicate: does the model take the path channels (`+model.path_channels=true`), which
+    read each scene's camera and robot (the scene artifact)?"""
+    return bool((params.get("model") or {}).get("path_channels", False))
+
+
+def _with_path_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
+    """x [N, C, H, W] with each scene's path channels appended (components/learn/path_channels.py), from its
+    depth channel as the model sees it (zeroed for the depth-blanked baseline), its camera and robot, and
+    its IK solutions; the scenes in _stack's order."""
+    from components.learn.path_channels import path_channels
+    from components.planning.depth import DepthRobot
+
+    positions = sorted(n.split("/", 1)[1] for n in inputs if n.startswith(f"encode@{role}/"))
+    extra = []
+    for i, position in enumerate(positions):
+        scene, ik = inputs[f"scene@{role}/{position}"], inputs[f"ik@{role}/{position}"]
+        model = robot_model(scene)
+        robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
+            canonical_json(scene.attrs["robot"]), lambda: DepthRobot(model))
+        extra.append(path_channels(x[i, 0], scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
+                                   inputs[f"grasps@{role}/{position}"]["uv"], ik["q"], ik["ok"]))
+    return np.concatenate([x, np.stack(extra)], axis=1)
 
 
 def _with_ik_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
@@ -492,7 +522,8 @@ def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
 
 @register("train", "3", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
           optional_inputs={"grasps@train": lambda p: _reads_reasons(p) or _reads_ik(p), "plan_check@train": _reads_reasons,
-                           "ik@train": _reads_ik, "grasps@val": _reads_ik, "ik@val": _reads_ik},
+                           "ik@train": _reads_ik, "grasps@val": _reads_ik, "ik@val": _reads_ik,
+                           "scene@train": _reads_path, "scene@val": _reads_path},
           per_item=False, resumable=True,
           dims={"checkpoint": ("byte",), "history/*": ("epoch",)})
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
@@ -500,7 +531,10 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     not change the weights: validation draws no randomness, so the weights are those trained without it.
     A checkpoint after every epoch sits in the task's work folder: a killed run's successor resumes there.
     `checkpoint` holds the weights as a safetensors file (its header also holds the model config)."""
+    from dataclasses import asdict
+
     from components.learn.encode import blank_depth_channel
+    from components.learn.path_channels import PathChannelParams
     from components.learn.train import state_dict_to_bytes, train_fcn
 
     x, y, mask = _stack(inputs, "encode@train/")
@@ -514,6 +548,10 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         x = _with_ik_channels(x, inputs, "train")
         if val is not None:
             val = (_with_ik_channels(val[0], inputs, "val"), *val[1:])
+    if _reads_path(params):  # `+model.path_channels=true`: the straight path against the depth image
+        x = _with_path_channels(x, inputs, "train")
+        if val is not None:
+            val = (_with_path_channels(val[0], inputs, "val"), *val[1:])
     # The seed follows the training set's keys and the experiment seed, nothing global. `+train.replicate=N`
     # (absent from the config, so default keys stay) retrains the same data from another initialisation and
     # batch order: the run-to-run spread of a row.
@@ -540,6 +578,7 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
                                 "blank_depth": blank_depth, "checkpoint_format": "safetensors",
+                                **({"path_channels": asdict(PathChannelParams())} if _reads_path(params) else {}),
                                 **({"best_epoch": result.best_epoch, "best_metric": keep_best} if keep_best else {}),
                                 **({"epochs_trained": len(result.history), "patience": patience} if patience else {}),
                                 **_torch_runtime(ctx)})
@@ -566,14 +605,17 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
 
 
 def _evaluate_params(params: dict) -> dict:
-    """evaluate's params: its own subtree, and `model.ik_channels` only where set (the model's inputs then
-    include each proposal's IK solution, so evaluate reads the ik artifacts); other keys stay as they were."""
-    return {"evaluate": params["evaluate"], **({"model": {"ik_channels": True}} if _reads_ik(params) else {})}
+    """evaluate's params: its own subtree, and `model.ik_channels` / `model.path_channels` only where set (the
+    model's inputs then include each proposal's IK solution, so evaluate reads the ik artifacts, and the path
+    channels, which read the scene artifacts); other keys stay as they were."""
+    model = {flag: True for flag in ("ik_channels", "path_channels") if (params.get("model") or {}).get(flag, False)}
+    return {"evaluate": params["evaluate"], **({"model": model} if model else {})}
 
 
 @register("evaluate", "5", reads=("evaluate", "model"),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
-          optional_inputs={"ik@test": _reads_ik, "ik@val": _reads_ik, "grasps@val": _reads_ik},
+          optional_inputs={"ik@test": _reads_ik, "ik@val": _reads_ik, "grasps@val": _reads_ik,
+                           "scene@test": _reads_path, "scene@val": _reads_path},
           key_params=_evaluate_params, per_item=False,
           dims={"p": ("scene", *PIXELS), "proposals/*": PROPOSAL})
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
@@ -593,6 +635,8 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
             blank_depth_channel(x)
         if _reads_ik(params):
             x = _with_ik_channels(x, inputs, role)
+        if _reads_path(params):
+            x = _with_path_channels(x, inputs, role)
         return predict_proba(state, trained.attrs["model"], x, device=ctx.device), y, mask
 
     p, y, mask = predict("test")

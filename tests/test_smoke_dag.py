@@ -130,6 +130,30 @@ def test_ik_channels_give_the_model_each_proposals_ik_solution(smoke):
     np.testing.assert_allclose(p, np.asarray(evaluate["proposals/p"])[scene == 0], atol=1e-5)
 
 
+def test_path_channels_give_the_model_its_straight_path_against_the_depth_image(smoke):
+    """`+model.path_channels=true` (with the IK channels) retrains on the same labels with 8 more input
+    channels, computed from each scene's depth, camera and robot; evaluate reads the scene artifacts, the
+    predictor refuses the checkpoint by name, and the setting without the IK channels fails before any task."""
+    from components.learn.predictor import ReachabilityPredictor
+
+    base, store, _ = smoke
+    run_pipeline(base / "path_channels", store, "+model.ik_channels=true", "+model.path_channels=true")
+    manifest = cc.load_manifest(base / "path_channels")
+    assert {t["stage"] for t in manifest["tasks"] if t["status"] == "computed"} == {"train", "evaluate"}
+    train = cc.open_group(cc.artifacts(manifest, "train")[0]["path"])
+    assert train.attrs["model"]["in_channels"] == 8 + 7 + 1 + 8
+    assert train.attrs["path_channels"]["segments"] == 4
+    assert any(name.startswith("scene@train/") for name in train.attrs["inputs"])
+    evaluate = cc.open_group(cc.artifacts(manifest, "evaluate")[0]["path"])
+    assert any(name.startswith("scene@test/") for name in evaluate.attrs["inputs"])
+    assert manifest["metrics"]["accuracy"] is not None
+    with pytest.raises(ValueError, match="model.path_channels"):
+        ReachabilityPredictor.from_checkpoint(cc.artifacts(manifest, "train")[0]["path"])
+    proc = run_pipeline(base / "path_alone", store, "+model.path_channels=true", check=False)
+    assert proc.returncode != 0 and "model.path_channels needs model.ik_channels=true" in proc.stderr
+    assert not (base / "path_alone" / "manifest.json").exists()
+
+
 def test_scenes_are_physical(smoke):
     _, _, manifest = smoke
     for scene in cc.by_scene(manifest, "scene").values():

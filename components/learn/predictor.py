@@ -82,6 +82,10 @@ class ReachabilityPredictor:
         group = zarr.open_group(str(path), mode="r")
         if "checkpoint" not in group or "model" not in group.attrs:
             raise ValueError(f"checkpoint {path}: has no `checkpoint` array or `model` attribute")
+        if group.attrs.get("path_channels"):
+            raise ValueError(f"checkpoint {path}: the model reads the path channels (trained with model.path_channels: "
+                             f"the straight path against the depth image, which needs each scene's camera and robot); "
+                             f"the predictor does not compute them: score it with the pipeline's evaluate stage")
         state = load_state_dict_bytes(np.asarray(group["checkpoint"][...]).tobytes())
         return cls(state, json.loads(json.dumps(group.attrs["model"])), device=device,
                    blank_depth=bool(group.attrs.get("blank_depth", False)))
