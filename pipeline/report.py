@@ -32,18 +32,20 @@ ORDER = ["tabletop_mugs", "tabletop_mugs_blind", "tabletop_mugs_untargeted", "bo
          "tabletop_bottles", "tabletop_bottles_anyfree", "tabletop_3dnet", "varied_tabletop", "varied_box"]
 # Model variants of a row: the full models and the two baselines they must beat.
 VARIANTS = ("fcn", "fcn_pixel", "fcn_pixel_points", "fcn_pixel_scans", "fcn_pixel_points_scans", "fcn_pixel_ik",
-            "context_free", "context_free_points", "context_free_ik", "blind")
+            "fcn_pixel_ik_path", "context_free", "context_free_points", "context_free_ik", "context_free_ik_path", "blind")
 BASELINES = ("context_free", "blind")
 # A full network's context-free baseline reads the same inputs (point features or not).
 CONTEXT_FREE_OF = {"fcn_pixel_points": "context_free_points", "fcn_pixel_points_scans": "context_free_points",
-                   "fcn_pixel_ik": "context_free_ik"}
+                   "fcn_pixel_ik": "context_free_ik", "fcn_pixel_ik_path": "context_free_ik_path"}
 VARIANT_NAMES = {"fcn": "VGG16-FCN (the seed's)", "fcn_pixel": "VGG16-FCN + pixel path",
                  "fcn_pixel_points": "VGG16-FCN + pixel path + point features",
                  "fcn_pixel_scans": "VGG16-FCN + pixel path + directional scans",
                  "fcn_pixel_points_scans": "VGG16-FCN + pixel path + point features + directional scans",
                  "fcn_pixel_ik": "VGG16-FCN + pixel path + IK solution channels",
+                 "fcn_pixel_ik_path": "VGG16-FCN + pixel path + IK solution and path channels",
                  "context_free_points": "context-free (1x1 convs) + point features",
                  "context_free_ik": "context-free (1x1 convs) + IK solution channels",
+                 "context_free_ik_path": "context-free (1x1 convs) + IK solution and path channels",
                  "context_free": "context-free (1x1 convs)", "blind": "depth blanked"}
 # A verdict needs the full model this far (accuracy points) above always predicting the majority class.
 MAJORITY_MARGIN = 5.0
@@ -161,6 +163,8 @@ def summarise(manifest_path: Path) -> dict | None:
         network += "_scans"
     if model.get("ik_channels"):
         network += "_ik"
+    if model.get("path_channels"):
+        network += "_path"
     variant = "blind" if blank_depth else network
     experiment = manifest.get("name") or config.get("name")
     corpus = config.get("corpus") or {}

@@ -290,3 +290,9 @@ def test_ik_channel_rows_meet_baselines_that_read_the_ik_channels_too():
     assert find_variant(rows, full, "context_free_ik") is cf
     assert find_variant(rows, full, "blind") is blind and find_variant(rows, plain_full, "blind") is plain_blind
     assert find_variant(rows, plain_full, _baseline_variant(plain_full, "context_free")) is plain_cf
+    # with the path channels too: their own context-free and blanked twins, not the IK-only ones
+    path_full, path_cf = variant("fcn_pixel_ik_path"), variant("context_free_ik_path")
+    path_blind = variant("fcn_pixel_ik_path", blank_depth=True)
+    rows += [path_full, path_cf, path_blind]
+    assert find_variant(rows, path_full, _baseline_variant(path_full, "context_free")) is path_cf
+    assert find_variant(rows, path_full, "blind") is path_blind and find_variant(rows, full, "blind") is blind
