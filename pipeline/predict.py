@@ -9,10 +9,12 @@ validation scenes for this model (its target safety, e.g. 0.95), found in the sa
 --evaluate; `--threshold 0.5` (or any other number) sets it by hand.
 
 --trajectory also writes the snap path (q_start -> q_goal waypoints) of one proposal, for execution;
-it needs the camera and robot, taken from a scene artifact."""
+it needs the camera and robot, taken from a scene artifact (--scene), as a model trained with
+model.path_channels does (each goal's straight path against the depth image)."""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -33,7 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--evaluate", type=Path, default=None,
                         help="the evaluate artifact whose calibrated threshold to use (default: found in the store)")
     parser.add_argument("--trajectory", type=int, default=None, help="row index of a proposal to plan for")
-    parser.add_argument("--scene", type=Path, default=None, help="scene artifact with camera and robot (for --trajectory)")
+    parser.add_argument("--scene", type=Path, default=None, help="scene artifact with camera and robot (for --trajectory, "
+                        "and for a model trained with model.path_channels)")
     parser.add_argument("--max-joint-step", type=float, default=0.05)
     args = parser.parse_args(argv)
 
@@ -44,8 +47,14 @@ def main(argv: list[str] | None = None) -> int:
         predictor = ReachabilityPredictor.from_checkpoint(args.checkpoint, device=args.device)
         depth = load_depth(args.depth)
         proposals = load_proposals(args.proposals)
+        camera = robot = None
+        if predictor.path_channels is not None:  # the model checks each goal's path against the depth image
+            if args.scene is None:
+                raise ValueError("this model reads the path channels (trained with model.path_channels): pass --scene, "
+                                 "a scene artifact with the camera and the robot")
+            camera, robot = _scene_camera_and_robot(args.scene)
         started = time.perf_counter()
-        p = predictor.predict(depth, proposals)
+        p = predictor.predict(depth, proposals, camera, robot)
         seconds = time.perf_counter() - started
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -114,13 +123,24 @@ def _attributes(zarr_json: Path) -> dict:
         return {}
 
 
-def _trajectory(args, depth, proposals) -> int:
+def _scene_camera_and_robot(scene: Path):
+    """The camera (a Camera) and the robot config of a scene artifact."""
     import zarr
 
+    from components.world.camera import Camera
+
+    if not (Path(scene) / "zarr.json").is_file():
+        raise FileNotFoundError(f"--scene {scene}: not a scene artifact (no zarr.json)")
+    attrs = zarr.open_group(str(scene), mode="r").attrs
+    if "camera" not in attrs or "robot" not in attrs:
+        raise ValueError(f"--scene {scene}: its attrs hold no camera or robot (not a scene artifact)")
+    return Camera.from_dict(attrs["camera"]), json.loads(json.dumps(attrs["robot"]))
+
+
+def _trajectory(args, depth, proposals) -> int:
     from components.planning.trajectory import proposal_pose, snap_trajectory
     from components.robot.ik import IKParams
     from components.robot.model import RobotModel, RobotSpec
-    from components.world.camera import Camera
 
     if args.scene is None:
         print("error: --trajectory needs --scene (a scene artifact with the camera and the robot)", file=sys.stderr)
@@ -129,9 +149,8 @@ def _trajectory(args, depth, proposals) -> int:
         print(f"error: --trajectory {args.trajectory} is not a row of {args.proposals} ({len(proposals)} rows)",
               file=sys.stderr)
         return 2
-    attrs = zarr.open_group(str(args.scene), mode="r").attrs
-    camera = Camera.from_dict(attrs["camera"])
-    model = RobotModel(RobotSpec.from_config(attrs["robot"]))
+    camera, robot = _scene_camera_and_robot(args.scene)
+    model = RobotModel(RobotSpec.from_config(robot))
     i = args.trajectory
     pose = proposal_pose(depth, camera, int(proposals.uv[i, 0]), int(proposals.uv[i, 1]), float(proposals.theta[i]),
                          float(proposals.sigma[i]), proposals.normal[i])

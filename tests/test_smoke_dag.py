@@ -133,8 +133,10 @@ def test_ik_channels_give_the_model_each_proposals_ik_solution(smoke):
 def test_path_channels_give_the_model_its_straight_path_against_the_depth_image(smoke):
     """`+model.path_channels=true` (with the IK channels) retrains on the same labels with 8 more input
     channels, computed from each scene's depth, camera and robot; evaluate reads the scene artifacts, the
-    predictor refuses the checkpoint by name, and the setting without the IK channels fails before any task."""
-    from components.learn.predictor import ReachabilityPredictor
+    predictor given a test scene's camera and robot reproduces evaluate's scores (and without them says what
+    it needs), and the setting without the IK channels fails before any task."""
+    from components.learn.predictor import Proposals, ReachabilityPredictor
+    from components.world.camera import Camera
 
     base, store, _ = smoke
     run_pipeline(base / "path_channels", store, "+model.ik_channels=true", "+model.path_channels=true")
@@ -147,8 +149,16 @@ def test_path_channels_give_the_model_its_straight_path_against_the_depth_image(
     evaluate = cc.open_group(cc.artifacts(manifest, "evaluate")[0]["path"])
     assert any(name.startswith("scene@test/") for name in evaluate.attrs["inputs"])
     assert manifest["metrics"]["accuracy"] is not None
+    grasps, ik, render, scene = (cc.by_scene(manifest, stage)[("test", 0)] for stage in ("grasps", "ik", "render", "scene"))
+    proposals = Proposals(np.asarray(grasps["uv"]), np.asarray(grasps["theta"]), np.asarray(grasps["sigma"]),
+                          np.asarray(grasps["normal"]), np.asarray(ik["q"]), np.asarray(ik["ok"], bool))
+    predictor = ReachabilityPredictor.from_checkpoint(cc.artifacts(manifest, "train")[0]["path"])
+    camera, robot = Camera.from_dict(scene.attrs["camera"]), dict(scene.attrs["robot"])
+    p = predictor.predict(np.asarray(render["depth"]), proposals, camera, robot)
+    scenes = np.asarray(evaluate["proposals/scene"])
+    np.testing.assert_allclose(p, np.asarray(evaluate["proposals/p"])[scenes == 0], atol=1e-5)
     with pytest.raises(ValueError, match="model.path_channels"):
-        ReachabilityPredictor.from_checkpoint(cc.artifacts(manifest, "train")[0]["path"])
+        predictor.predict(np.asarray(render["depth"]), proposals)
     proc = run_pipeline(base / "path_alone", store, "+model.path_channels=true", check=False)
     assert proc.returncode != 0 and "model.path_channels needs model.ik_channels=true" in proc.stderr
     assert not (base / "path_alone" / "manifest.json").exists()

@@ -61,12 +61,18 @@ class Proposals:
 
 
 class ReachabilityPredictor:
-    def __init__(self, state_dict: dict, model_config: dict, device: str = "cpu", blank_depth: bool = False):
+    def __init__(self, state_dict: dict, model_config: dict, device: str = "cpu", blank_depth: bool = False,
+                 path_channels: dict | None = None):
         """`blank_depth`: the model is a depth-blanked baseline (trained and evaluated with the depth channel
-        zeroed), so its input gets the same zeroed channel here."""
+        zeroed), so its input gets the same zeroed channel here. `path_channels`: the PathChannelParams the
+        model was trained with (`model.path_channels`; the train artifact's attrs), None for a model without."""
+        from components.learn.path_channels import PathChannelParams
+
         self.model_config = dict(model_config)
         self.device = device
         self.blank_depth = bool(blank_depth)
+        self.path_channels = None if path_channels is None else PathChannelParams(**path_channels)
+        self._depth_robots: dict[str, object] = {}
         self.model = build_model(self.model_config)
         self.model.load_state_dict({k: torch.as_tensor(np.asarray(v)) for k, v in state_dict.items()}, strict=True)
         self.model.to(device).eval()
@@ -82,16 +88,17 @@ class ReachabilityPredictor:
         group = zarr.open_group(str(path), mode="r")
         if "checkpoint" not in group or "model" not in group.attrs:
             raise ValueError(f"checkpoint {path}: has no `checkpoint` array or `model` attribute")
-        if group.attrs.get("path_channels"):
-            raise ValueError(f"checkpoint {path}: the model reads the path channels (trained with model.path_channels: "
-                             f"the straight path against the depth image, which needs each scene's camera and robot); "
-                             f"the predictor does not compute them: score it with the pipeline's evaluate stage")
         state = load_state_dict_bytes(np.asarray(group["checkpoint"][...]).tobytes())
+        path_channels = group.attrs.get("path_channels")
         return cls(state, json.loads(json.dumps(group.attrs["model"])), device=device,
-                   blank_depth=bool(group.attrs.get("blank_depth", False)))
+                   blank_depth=bool(group.attrs.get("blank_depth", False)),
+                   path_channels=None if path_channels is None else dict(path_channels))
 
-    def predict(self, depth: np.ndarray, proposals: Proposals) -> np.ndarray:
-        """p(reachable) [m] float32, one per proposal, in the proposals' order."""
+    def predict(self, depth: np.ndarray, proposals: Proposals, camera=None, robot: dict | None = None) -> np.ndarray:
+        """p(reachable) [m] float32, one per proposal, in the proposals' order. `camera` (a Camera: intrinsics
+        and world_from_camera) and `robot` (the contract's robot config, as a scene artifact's attrs hold it):
+        for a model trained with `model.path_channels`, which checks each goal's straight path against the
+        depth image."""
         depth = np.asarray(depth, dtype=np.float32)
         if depth.ndim != 2:
             raise ValueError(f"depth must be a 2-D image [H, W], got shape {depth.shape}")
@@ -102,16 +109,36 @@ class ReachabilityPredictor:
         x = encoded.x
         if self.blank_depth:  # as the train and evaluate stages feed a depth-blanked baseline
             blank_depth_channel(x)
-        extra = int(self.model_config.get("in_channels", N_CHANNELS)) - N_CHANNELS
+        path = self.path_channels
+        extra = int(self.model_config.get("in_channels", N_CHANNELS)) - N_CHANNELS - (path.n_channels if path else 0)
         if extra > 0:  # trained with model.ik_channels: J joint channels and the solved flag
             if proposals.q is None or proposals.ik_ok is None or proposals.q.shape[1] != extra - 1:
                 raise ValueError(f"this model reads each proposal's IK solution (trained with model.ik_channels): "
                                  f"give the proposals columns q0..q{extra - 2} (rad) and ik_ok")
             x = np.concatenate([x, ik_channels(depth.shape, proposals.uv, proposals.q, proposals.ik_ok)])
+        if path is not None:  # as train and evaluate compute them: from the depth channel the model sees
+            if camera is None or robot is None:
+                raise ValueError("this model reads the path channels (trained with model.path_channels): give the "
+                                 "camera and the robot (python -m pipeline.predict: --scene, a scene artifact)")
+            from components.learn.path_channels import path_channels
+
+            x = np.concatenate([x, path_channels(x[0], camera, self._depth_robot(robot), robot["q_start"], proposals.uv,
+                                                 proposals.q, proposals.ik_ok, path)])
         with torch.no_grad():
             x = torch.from_numpy(x[None]).to(self.device)
             p = torch.sigmoid(self.model(x)[0, 0]).cpu().numpy()
         return p[proposals.uv[:, 1], proposals.uv[:, 0]].astype(np.float32)
+
+
+    def _depth_robot(self, robot: dict):
+        """The robot's spheres for the path channels, built once per robot config (~1 s)."""
+        from components.planning.depth import DepthRobot
+        from components.robot.model import RobotModel, RobotSpec
+
+        key = json.dumps(robot, sort_keys=True)
+        if key not in self._depth_robots:
+            self._depth_robots[key] = DepthRobot(RobotModel(RobotSpec.from_config(robot)))
+        return self._depth_robots[key]
 
 
 def load_depth(path: str | Path) -> np.ndarray:
