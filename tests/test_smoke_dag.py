@@ -103,6 +103,18 @@ def test_benchmarks_reopen_a_stored_task_as_the_engine_ran_it(smoke):
         StoredRun(base / "no_such_run")
 
 
+def test_the_depth_planner_baseline_scores_a_finished_run(smoke):
+    """benchmarks/depth_planner_baseline.py checks a run's test labels against the depth image and prints its
+    scores beside the run's model (here on one smoke test scene)."""
+    base, _, _ = smoke
+    proc = subprocess.run([sys.executable, "benchmarks/depth_planner_baseline.py", str(base / "run1"), "--scenes", "1",
+                           "--thickness", "0.03", "--approach", "0.2"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "| depth planner, thickness 0.03, approach 0.2" in proc.stdout
+    assert "| depth path check, thickness 0.03, approach 0.2 |" in proc.stdout and "the run's model" in proc.stdout
+
+
 def test_ik_channels_give_the_model_each_proposals_ik_solution(smoke):
     """`+model.ik_channels=true` retrains on the same labels with 8 + J + 1 input channels, evaluate reads
     the ik artifacts, and the predictor given a test scene's IK solutions reproduces evaluate's scores."""
