@@ -95,24 +95,21 @@ def main() -> None:
         hit_self = np.zeros(m, bool)
         hit_self[rows] = first_self >= 0
         self_hit.append(hit_self)
+        gripper = robot.gripper_mask
         with torch.no_grad():
             centers = model.points_on_links(torch.as_tensor(waypoints), robot.groups)  # [W, S, 3]
-            goal_centers = model.points_on_links(torch.as_tensor(q[rows]), robot.groups)
-        gripper = robot.gripper_mask
         for thickness in args.thickness:
             started = time.perf_counter()
             occupancy = DepthOccupancy(depth, scene_camera(scene),
                                        DepthSnapParams(thickness=thickness, voxel=args.voxel))
-            reach = robot.radii + occupancy.params.voxel * np.sqrt(3) / 2
-            with torch.no_grad():
-                touch = (occupancy.clearance(centers) <= reach).numpy()  # [W, S]
-                at_goal = (occupancy.clearance(goal_centers[:, gripper]) <= reach[gripper]).any(dim=1).numpy()
+            with torch.no_grad():  # depth_snap's own sphere test, the arm's and the gripper's spheres apart
+                at_goal = robot.occupancy_hits(occupancy, torch.as_tensor(q[rows]), gripper_only=True).numpy()
+                arm = occupancy.spheres_collide(centers[:, ~gripper], robot.radii[~gripper]).numpy()  # [W]
+                hand = occupancy.spheres_collide(centers[:, gripper], robot.radii[gripper]).numpy()
             seconds[thickness] += time.perf_counter() - started
             hit = np.zeros(m, bool)
             hit[rows] = at_goal
             goal_hit[thickness].append(hit)
-            arm = touch[:, ~gripper.numpy()].any(axis=1)
-            hand = touch[:, gripper.numpy()].any(axis=1)
             for approach in args.approach:
                 waypoint_hit = arm | (hand & (fraction < 1.0 - approach))
                 hit = np.zeros(m, bool)

@@ -5,8 +5,8 @@ import torch
 
 from components.learn.path_channels import PathChannelParams, path_channels
 from components.robot.model import RobotModel, RobotSpec
-from components.world.camera import Camera
 from components.robot.presets import panda_config
+from tests.depth_scenes import camera_looking_at, wall_depth
 
 
 @pytest.fixture(scope="module")
@@ -16,32 +16,17 @@ def robot():
     return DepthRobot(RobotModel(RobotSpec.from_config(panda_config())))
 
 
-def _camera_looking_at(point):
-    from components.geometry import look_at
-
-    return Camera(64, 48, 60.0, 60.0, 32.0, 24.0, look_at(np.asarray(point) + np.array([0.9, 0.0, 0.3]), point,
-                                                          (0.0, 0.0, 1.0)))
-
-
-def _wall_depth(camera, point, radius=0.03):
-    """A disc facing the camera through `point`; nothing else returns."""
-    cam_point = np.linalg.inv(camera.world_from_camera) @ np.append(point, 1.0)
-    hit = camera.pixel_rays() * cam_point[2]
-    inside = np.linalg.norm(hit[..., :2] - cam_point[:2], axis=-1) < radius
-    return np.where(inside, cam_point[2], 0.0).astype(np.float32)
-
-
 def test_a_surface_across_the_middle_of_the_path_shows_in_its_middle_quarters(robot):
     model = robot.model
     q_start = model.q_start.numpy()
     q_goal = (q_start + np.array([1.6, 0.3, 0.0, 0.3, 0.0, -0.2, 0.0])).astype(np.float32)  # the hand sweeps ~0.5 m
     middle = q_start + 0.5 * (q_goal - q_start)
     hand_mid = model.fk_links(torch.as_tensor(middle[None], dtype=torch.float32))["panda_link7"][0, :3, 3].double().numpy()
-    camera = _camera_looking_at(hand_mid)
+    camera = camera_looking_at(hand_mid)
     uv = np.array([[5, 5], [10, 20]])
     q = np.stack([q_goal, np.full(7, np.nan, np.float32)])
     ok = np.array([True, False])
-    wall = path_channels(_wall_depth(camera, hand_mid), camera, robot, q_start, uv, q, ok)
+    wall = path_channels(wall_depth(camera, hand_mid), camera, robot, q_start, uv, q, ok)
     empty = path_channels(np.zeros((48, 64), np.float32), camera, robot, q_start, uv, q, ok)
     assert wall.shape == (8, 48, 64) and wall.dtype == np.float32
     gap, shell = wall[:4, 5, 5], wall[4:, 5, 5]
@@ -55,7 +40,7 @@ def test_a_surface_across_the_middle_of_the_path_shows_in_its_middle_quarters(ro
 
 
 def test_bad_path_channel_inputs_are_refused(robot):
-    camera = _camera_looking_at(np.zeros(3))
+    camera = camera_looking_at(np.zeros(3))
     depth = np.zeros((48, 64), np.float32)
     with pytest.raises(ValueError, match="multiple of segments"):
         PathChannelParams(samples=6, segments=4)

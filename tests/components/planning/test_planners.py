@@ -14,7 +14,7 @@ from components.planning.snap import waypoint_counts
 from components.robot.ik import IKParams, solve_ik, solve_ik_multi
 from components.robot.model import RobotModel, RobotSpec
 from components.robot.presets import panda_config
-from components.world.camera import Camera
+from tests.depth_scenes import camera_looking_at, wall_depth
 
 
 @pytest.fixture(scope="module")
@@ -90,24 +90,6 @@ def test_ik_any_free_and_snap_multi_reasons(model):
     assert snap_multi_plan_check(mid_checker, q_start, one, ok[:2, :1], pruned[:2]).reason.tolist() == [3, 3]
 
 
-def _camera_looking_at(point):
-    from components.geometry import look_at
-
-    eye = np.asarray(point) + np.array([0.9, 0.0, 0.3])
-    world = look_at(eye, point, (0.0, 0.0, 1.0))
-    return Camera(64, 48, 60.0, 60.0, 32.0, 24.0, world)
-
-
-def _wall_depth(camera, point, radius=0.03):
-    """A synthetic depth image: a disc facing the camera through `point` (nothing else returns)."""
-    rays = camera.pixel_rays()  # [H, W, 3], z = 1
-    cam_point = np.linalg.inv(camera.world_from_camera) @ np.append(point, 1.0)
-    z = cam_point[2]
-    hit = rays * z
-    inside = np.linalg.norm(hit[..., :2] - cam_point[:2], axis=-1) < radius
-    return np.where(inside, z, 0.0).astype(np.float32)
-
-
 def test_depth_snap_reads_only_depth_camera_and_robot(model):
     names = list(inspect.signature(depth_snap_plan_check).parameters)
     assert names[:4] == ["model", "depth", "camera", "q_start"]  # plus q, ik_ok and params: no meshes
@@ -119,17 +101,17 @@ def test_depth_snap_reads_only_depth_camera_and_robot(model):
     q = np.stack([q_goal, np.full(7, np.nan, np.float32)])
     ok = np.array([True, False])
     params = DepthSnapParams(thickness=0.03, voxel=0.005)
-    camera = _camera_looking_at(hand_mid)
-    blocked = depth_snap_plan_check(model, _wall_depth(camera, hand_mid), camera, q_start, q, ok, params)
+    camera = camera_looking_at(hand_mid)
+    blocked = depth_snap_plan_check(model, wall_depth(camera, hand_mid), camera, q_start, q, ok, params)
     assert blocked.reason.tolist() == [3, 1] and 0 < blocked.first_collision[0] < n - 1
     empty = depth_snap_plan_check(model, np.zeros((48, 64), np.float32), camera, q_start, q, ok, params)
     assert empty.reason.tolist() == [0, 1]
-    camera_goal = _camera_looking_at(hand_goal)
-    at_goal = depth_snap_plan_check(model, _wall_depth(camera_goal, hand_goal), camera_goal, q_start, q, ok, params)
+    camera_goal = camera_looking_at(hand_goal)
+    at_goal = depth_snap_plan_check(model, wall_depth(camera_goal, hand_goal), camera_goal, q_start, q, ok, params)
     assert at_goal.reason.tolist() == [2, 1]
     # the occupied shell behind the surface: a wall just beyond the hand's reach is free at thickness 0
     far = hand_mid + 0.25 * (camera.world_from_camera[:3, 3] - hand_mid) / np.linalg.norm(camera.world_from_camera[:3, 3] - hand_mid)
-    assert depth_snap_plan_check(model, _wall_depth(camera, far), camera, q_start, q, ok,
+    assert depth_snap_plan_check(model, wall_depth(camera, far), camera, q_start, q, ok,
                                  DepthSnapParams(thickness=0.0)).reason.tolist() == [0, 1]
 
 
