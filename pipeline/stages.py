@@ -478,10 +478,10 @@ def _reads_path(params: dict) -> bool:
     return bool((params.get("model") or {}).get("path_channels", False))
 
 
-def _with_path_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
-    """x [N, C, H, W] with each scene's path channels appended (components/learn/path_channels.py), from its
-    depth channel as the model sees it (zeroed for the depth-blanked baseline), its camera and robot, and
-    its IK solutions; the scenes in _stack's order."""
+def _with_path_channels(x: np.ndarray, inputs: dict, role: str, params) -> np.ndarray:
+    """x [N, C, H, W] with each scene's path channels appended (components/learn/path_channels.py, with
+    PathChannelParams `params`), from its depth channel as the model sees it (zeroed for the depth-blanked
+    baseline), its camera and robot, and its IK solutions; the scenes in _stack's order."""
     from components.learn.path_channels import path_channels
     from components.planning.depth import DepthRobot
 
@@ -493,7 +493,7 @@ def _with_path_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
         robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
             canonical_json(scene.attrs["robot"]), lambda: DepthRobot(model))
         extra.append(path_channels(x[i, 0], scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
-                                   inputs[f"grasps@{role}/{position}"]["uv"], ik["q"], ik["ok"]))
+                                   inputs[f"grasps@{role}/{position}"]["uv"], ik["q"], ik["ok"], params))
     return np.concatenate([x, np.stack(extra)], axis=1)
 
 
@@ -548,10 +548,11 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         x = _with_ik_channels(x, inputs, "train")
         if val is not None:
             val = (_with_ik_channels(val[0], inputs, "val"), *val[1:])
-    if _reads_path(params):  # `+model.path_channels=true`: the straight path against the depth image
-        x = _with_path_channels(x, inputs, "train")
+    path_params = PathChannelParams() if _reads_path(params) else None
+    if path_params is not None:  # `+model.path_channels=true`: the straight path against the depth image
+        x = _with_path_channels(x, inputs, "train", path_params)
         if val is not None:
-            val = (_with_path_channels(val[0], inputs, "val"), *val[1:])
+            val = (_with_path_channels(val[0], inputs, "val", path_params), *val[1:])
     # The seed follows the training set's keys and the experiment seed, nothing global. `+train.replicate=N`
     # (absent from the config, so default keys stay) retrains the same data from another initialisation and
     # batch order: the run-to-run spread of a row.
@@ -578,7 +579,7 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
                                 "blank_depth": blank_depth, "checkpoint_format": "safetensors",
-                                **({"path_channels": asdict(PathChannelParams())} if _reads_path(params) else {}),
+                                **({"path_channels": asdict(path_params)} if path_params is not None else {}),
                                 **({"best_epoch": result.best_epoch, "best_metric": keep_best} if keep_best else {}),
                                 **({"epochs_trained": len(result.history), "patience": patience} if patience else {}),
                                 **_torch_runtime(ctx)})
@@ -623,6 +624,7 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.metrics import binary_metrics
     from components.evaluate.ranking import accuracy_threshold, auroc, average_precision, calibrate_threshold
     from components.learn.encode import blank_depth_channel
+    from components.learn.path_channels import PathChannelParams
     from components.learn.train import load_state_dict_bytes, predict_proba
 
     cfg = params["evaluate"]
@@ -635,8 +637,8 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
             blank_depth_channel(x)
         if _reads_ik(params):
             x = _with_ik_channels(x, inputs, role)
-        if _reads_path(params):
-            x = _with_path_channels(x, inputs, role)
+        if _reads_path(params):  # with the settings the model was trained with, as the predictor does
+            x = _with_path_channels(x, inputs, role, PathChannelParams(**trained.attrs["path_channels"]))
         return predict_proba(state, trained.attrs["model"], x, device=ctx.device), y, mask
 
     p, y, mask = predict("test")
