@@ -12,7 +12,7 @@ defaults:
   - planner: snap
   - collision: fast
   - model: fcn_pixel  # the FCN with a per-pixel path (docs/experiments.md); model=vgg16_fcn is the seed's
-  - baseline: none  # none | blind (depth zeroed) | context_free (1x1 convolutions only)
+  - baseline: none  # none | blind (depth zeroed) | context_free (1x1 convolutions only) | context_free_path (and the path channels)
   - scale: cpu
   - executor: processes  # one worker process per core: label tasks are Python-heavy, threads share the GIL
 

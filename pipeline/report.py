@@ -34,9 +34,14 @@ ORDER = ["tabletop_mugs", "tabletop_mugs_blind", "tabletop_mugs_untargeted", "bo
 VARIANTS = ("fcn", "fcn_pixel", "fcn_pixel_points", "fcn_pixel_scans", "fcn_pixel_points_scans", "fcn_pixel_ik",
             "fcn_pixel_ik_path", "context_free", "context_free_points", "context_free_ik", "context_free_ik_path", "blind")
 BASELINES = ("context_free", "blind")
-# A full network's context-free baseline reads the same inputs (point features or not).
+# A full network's context-free baseline reads the same inputs at the proposal's pixel (point features or not),
+# as long as they describe the proposal alone: the path channels read the depth image along the goal's path, so
+# a per-pixel model with them sees other objects; the path-channel model's context-free baseline is the one with
+# the IK channels only, and the per-pixel model with the path channels is a third baseline (PATH_TWIN_OF): the
+# full model's lead over it is what the FCN's own context adds beyond that hand-made feature.
 CONTEXT_FREE_OF = {"fcn_pixel_points": "context_free_points", "fcn_pixel_points_scans": "context_free_points",
-                   "fcn_pixel_ik": "context_free_ik", "fcn_pixel_ik_path": "context_free_ik_path"}
+                   "fcn_pixel_ik": "context_free_ik", "fcn_pixel_ik_path": "context_free_ik"}
+PATH_TWIN_OF = {"fcn_pixel_ik_path": "context_free_ik_path"}
 VARIANT_NAMES = {"fcn": "VGG16-FCN (the seed's)", "fcn_pixel": "VGG16-FCN + pixel path",
                  "fcn_pixel_points": "VGG16-FCN + pixel path + point features",
                  "fcn_pixel_scans": "VGG16-FCN + pixel path + directional scans",
@@ -257,14 +262,19 @@ def _dependent(row: dict | None) -> dict | None:
 
 def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]]:
     """What a verdict needs beyond the seed's figures, each (what, holds; None = not measured): the full
-    model beats its context-free and its blanked baseline on the scene-dependent proposals and clears
-    the majority class by MAJORITY_MARGIN points."""
-    checks = []
+    model beats its context-free and its blanked baseline (and, for a path-channel model, the per-pixel model
+    with the same path channels) on the scene-dependent proposals and clears the majority class by
+    MAJORITY_MARGIN points."""
     mine = _dependent(row)
-    for variant in BASELINES:
-        other = find_variant(rows, row, _baseline_variant(row, variant))
+    rivals = [(f"the {VARIANT_NAMES[variant]} baseline", _baseline_variant(row, variant)) for variant in BASELINES]
+    twin = PATH_TWIN_OF.get(row.get("network", row.get("variant")))
+    if twin is not None:
+        rivals.append(("the per-pixel model with the same path channels", twin))
+    checks = []
+    for name, variant in rivals:
+        other = find_variant(rows, row, variant)
         theirs = _dependent(other)
-        what = f"beats the {VARIANT_NAMES[variant]} baseline on scene-dependent proposals"
+        what = f"beats {name} on scene-dependent proposals"
         if mine is None or theirs is None or mine.get("accuracy") is None or theirs.get("accuracy") is None:
             checks.append((what + (" (no such run)" if other is None else " (no scene-dependent proposals)"), None))
         else:
@@ -540,9 +550,10 @@ def image_table(rows: list[dict]) -> list[str]:
     """Per full model: the scene-dependent subset, its baselines on it and overall, and the gains."""
     lines = ["| experiment | model | noise | train scenes, epochs | scene-dependent test proposals | accuracy: all / scene-dep. / rest | "
              "context-free: all / scene-dep. | blanked: all / scene-dep. | context gain (scene-dep.) | "
-             "image gain: all / scene-dep. | scene-blind oracle acc | majority acc | blocked by the scene? balanced acc: "
+             "image gain: all / scene-dep. | per-pixel + path channels: all / scene-dep. (full's lead) | "
+             "scene-blind oracle acc | majority acc | blocked by the scene? balanced acc: "
              "full / context-free / blanked | AUROC: full / context-free / blanked |",
-             "|---|---|---|---:|---:|---|---|---|---:|---|---:|---:|---|---|"]
+             "|---|---|---|---:|---:|---|---|---|---:|---|---|---:|---:|---|---|"]
     for r in rows:
         if _is_baseline(r) or r["experiment"].endswith("_untargeted"):
             continue
@@ -557,11 +568,17 @@ def image_table(rows: list[dict]) -> list[str]:
         context_gain = _gain(dep.get("accuracy"), _dependent(cf).get("accuracy") if _dependent(cf) else None)
         image_all = _gain(m["accuracy"], blind["metrics"]["accuracy"] if blind else None)
         image_dep = _gain(dep.get("accuracy"), _dependent(blind).get("accuracy") if _dependent(blind) else None)
+        twin_variant = PATH_TWIN_OF.get(r.get("network", r.get("variant")))
+        twin = None if twin_variant is None else find_variant(rows, r, twin_variant)
+        twin_txt = ("-" if twin_variant is None else "no run" if twin is None else
+                    f"{_pct(twin['metrics']['accuracy'])} / {_dep_txt(twin)} "
+                    f"({_gain(m['accuracy'], twin['metrics']['accuracy'])} / "
+                    f"{_gain(dep.get('accuracy'), (_dependent(twin) or {}).get('accuracy'))})")
         lines.append(
             f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
             f"{r['scenes']['train']}, {r['epochs']} | {dep['n_proposals']} ({_pct(dep.get('share'))}%) | {_pct(m['accuracy'])} / "
             f"{_pct(dep.get('accuracy'))} / {_pct(rest.get('accuracy'))} | {cf_txt} | {blind_txt} | {context_gain} | "
-            f"{image_all} / {image_dep} | {_pct((m.get('oracle') or {}).get('accuracy'))} | "
+            f"{image_all} / {image_dep} | {twin_txt} | {_pct((m.get('oracle') or {}).get('accuracy'))} | "
             f"{_pct((m.get('majority') or {}).get('accuracy'))} | {_balanced(r)} / {_balanced(cf)} / {_balanced(blind)} | "
             f"{_auroc(r)} / {_auroc(cf)} / {_auroc(blind)} |")
     return lines

@@ -467,14 +467,14 @@ def _reads_reasons(params: dict) -> bool:
 
 
 def _reads_ik(params: dict) -> bool:
-    """optional_inputs predicate: does the model take each proposal's IK solution (`+model.ik_channels=true`)?
-    train's params hold the whole model subtree, evaluate's only this key (_evaluate_params)."""
+    """optional_inputs predicate: does the model take each proposal's IK solution (`model.ik_channels`, on in the
+    default model)? train's params hold the whole model subtree, evaluate's only this key (_evaluate_params)."""
     return bool((params.get("model") or {}).get("ik_channels", False))
 
 
 def _reads_path(params: dict) -> bool:
-    """optional_inputs predicate: does the model take the path channels (`+model.path_channels=true`), which
-    read each scene's camera and robot (the scene artifact)?"""
+    """optional_inputs predicate: does the model take the path channels (`model.path_channels`, on in the default
+    model), which read each scene's camera and robot (the scene artifact)?"""
     return bool((params.get("model") or {}).get("path_channels", False))
 
 
@@ -544,12 +544,12 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         blank_depth_channel(x)
         if val is not None:
             blank_depth_channel(val[0])
-    if _reads_ik(params):  # `+model.ik_channels=true`: each proposal's IK solution as input channels
+    if _reads_ik(params):  # `model.ik_channels`: each proposal's IK solution as input channels
         x = _with_ik_channels(x, inputs, "train")
         if val is not None:
             val = (_with_ik_channels(val[0], inputs, "val"), *val[1:])
     path_params = PathChannelParams() if _reads_path(params) else None
-    if path_params is not None:  # `+model.path_channels=true`: the straight path against the depth image
+    if path_params is not None:  # `model.path_channels`: the straight path against the depth image
         x = _with_path_channels(x, inputs, "train", path_params)
         if val is not None:
             val = (_with_path_channels(val[0], inputs, "val", path_params), *val[1:])

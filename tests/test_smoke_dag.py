@@ -115,23 +115,24 @@ def test_the_depth_planner_baseline_scores_a_finished_run(smoke):
     assert "| depth path check, thickness 0.03, approach 0.2 |" in proc.stdout and "the run's model" in proc.stdout
 
 
-def test_ik_channels_give_the_model_each_proposals_ik_solution(smoke):
-    """`+model.ik_channels=true` retrains on the same labels with 8 + J + 1 input channels, evaluate reads
-    the ik artifacts, and the predictor given a test scene's IK solutions reproduces evaluate's scores."""
+def test_ik_channels_alone_and_the_seeds_eight_channels(smoke):
+    """`model.path_channels=false` retrains on the same labels with the IK channels only (8 + J + 1 inputs),
+    evaluate reads the ik artifacts but no scene, and the predictor given a test scene's IK solutions
+    reproduces evaluate's scores; with `model.ik_channels=false` too it is the seed's 8 channels, whose
+    evaluate reads neither."""
     from components.learn.predictor import Proposals, ReachabilityPredictor
 
     base, store, first = smoke
-    run_pipeline(base / "ik_channels", store, "+model.ik_channels=true")
+    run_pipeline(base / "ik_channels", store, "model.path_channels=false")
     manifest = cc.load_manifest(base / "ik_channels")
     assert {t["stage"] for t in manifest["tasks"] if t["status"] == "computed"} == {"train", "evaluate"}
     train = cc.open_group(cc.artifacts(manifest, "train")[0]["path"])
-    assert train.attrs["model"]["in_channels"] == 8 + 7 + 1
+    assert train.attrs["model"]["in_channels"] == 8 + 7 + 1 and "path_channels" not in train.attrs
     evaluate = cc.open_group(cc.artifacts(manifest, "evaluate")[0]["path"])
     assert any(name.startswith("ik@test/") for name in evaluate.attrs["inputs"])
+    assert not any(name.startswith("scene@") for name in evaluate.attrs["inputs"])
     assert manifest["metrics"]["accuracy"] is not None
-    # the default run's evaluate key does not read the model subtree
     assert cc.artifacts(first, "evaluate")[0]["key"] != cc.artifacts(manifest, "evaluate")[0]["key"]
-    assert not any(name.startswith("ik@") for name in cc.open_group(cc.artifacts(first, "evaluate")[0]["path"]).attrs["inputs"])
     grasps, ik, render = (cc.by_scene(manifest, stage)[("test", 0)] for stage in ("grasps", "ik", "render"))
     q, ok = np.asarray(ik["q"]), np.asarray(ik["ok"], bool)
     proposals = Proposals(np.asarray(grasps["uv"]), np.asarray(grasps["theta"]), np.asarray(grasps["sigma"]),
@@ -141,26 +142,28 @@ def test_ik_channels_give_the_model_each_proposals_ik_solution(smoke):
     scene = np.asarray(evaluate["proposals/scene"])
     np.testing.assert_allclose(p, np.asarray(evaluate["proposals/p"])[scene == 0], atol=1e-5)
 
+    run_pipeline(base / "seed_channels", store, "model.ik_channels=false", "model.path_channels=false")
+    seed = cc.load_manifest(base / "seed_channels")
+    assert cc.open_group(cc.artifacts(seed, "train")[0]["path"]).attrs["model"]["in_channels"] == 8
+    inputs = cc.open_group(cc.artifacts(seed, "evaluate")[0]["path"]).attrs["inputs"]
+    assert not any(name.startswith(("ik@", "scene@")) for name in inputs)
 
-def test_path_channels_give_the_model_its_straight_path_against_the_depth_image(smoke):
-    """`+model.path_channels=true` (with the IK channels) retrains on the same labels with 8 more input
-    channels, computed from each scene's depth, camera and robot; evaluate reads the scene artifacts, the
-    predictor given a test scene's camera and robot reproduces evaluate's scores (and without them says what
-    it needs), and the setting without the IK channels fails before any task."""
+
+def test_the_default_model_reads_the_ik_and_path_channels(smoke):
+    """The default model (fcn_pixel) takes the IK channels and the path channels (8 more, from each scene's
+    depth, camera and robot): train and evaluate read the scene artifacts, the predictor given a test scene's
+    camera and robot reproduces evaluate's scores (and without them says what it needs), and the path
+    channels without the IK channels fail before any task."""
     from components.learn.predictor import Proposals, ReachabilityPredictor
     from components.world.camera import Camera
 
-    base, store, _ = smoke
-    run_pipeline(base / "path_channels", store, "+model.ik_channels=true", "+model.path_channels=true")
-    manifest = cc.load_manifest(base / "path_channels")
-    assert {t["stage"] for t in manifest["tasks"] if t["status"] == "computed"} == {"train", "evaluate"}
+    base, store, manifest = smoke
     train = cc.open_group(cc.artifacts(manifest, "train")[0]["path"])
     assert train.attrs["model"]["in_channels"] == 8 + 7 + 1 + 8
     assert train.attrs["path_channels"]["segments"] == 4
     assert any(name.startswith("scene@train/") for name in train.attrs["inputs"])
     evaluate = cc.open_group(cc.artifacts(manifest, "evaluate")[0]["path"])
     assert any(name.startswith("scene@test/") for name in evaluate.attrs["inputs"])
-    assert manifest["metrics"]["accuracy"] is not None
     grasps, ik, render, scene = (cc.by_scene(manifest, stage)[("test", 0)] for stage in ("grasps", "ik", "render", "scene"))
     proposals = Proposals(np.asarray(grasps["uv"]), np.asarray(grasps["theta"]), np.asarray(grasps["sigma"]),
                           np.asarray(grasps["normal"]), np.asarray(ik["q"]), np.asarray(ik["ok"], bool))
@@ -171,7 +174,7 @@ def test_path_channels_give_the_model_its_straight_path_against_the_depth_image(
     np.testing.assert_allclose(p, np.asarray(evaluate["proposals/p"])[scenes == 0], atol=1e-5)
     with pytest.raises(ValueError, match="model.path_channels"):
         predictor.predict(np.asarray(render["depth"]), proposals)
-    proc = run_pipeline(base / "path_alone", store, "+model.path_channels=true", check=False)
+    proc = run_pipeline(base / "path_alone", store, "model.ik_channels=false", check=False)
     assert proc.returncode != 0 and "model.path_channels needs model.ik_channels=true" in proc.stderr
     assert not (base / "path_alone" / "manifest.json").exists()
 
@@ -304,7 +307,7 @@ def test_report_is_generated_from_the_manifest(smoke, tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[7] == f"{100 * manifest['metrics']['accuracy']:.1f}"  # the accuracy is the manifest's
     # one figure per row, its settings tagged in the name
-    assert len(list((tmp_path / "docs" / "img" / "results").glob("prediction_smoke_fcn_pixel_none_6_*.png"))) == 1
+    assert len(list((tmp_path / "docs" / "img" / "results").glob("prediction_smoke_fcn_pixel_ik_path_none_6_*.png"))) == 1
     missing = subprocess.run([sys.executable, "-m", "pipeline.report", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "neither a manifest.json nor a folder" in missing.stderr

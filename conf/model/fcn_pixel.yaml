@@ -8,3 +8,9 @@ context_channels: 16
 pixel_hidden: 64
 blank_depth: false
 proposal_pixels: true  # the pixel path and head over proposal pixels only (their BatchNorms too)
+# Inputs beyond the seed's 8 channels (the default since session 15; docs/experiments.md, sessions 13-14):
+# each proposal's IK solution (J joint channels and a solved flag at its pixel) and the path channels (the
+# straight joint-space path's robot spheres against the depth image, per quarter of the path). Both false:
+# the seed's 8 channels.
+ik_channels: true
+path_channels: true  # needs ik_channels (the path ends in each goal's IK solution)

@@ -3,3 +3,5 @@ arch: vgg16_fcn  # vgg16_fcn | pixel_mlp (the context-free baseline: 1x1 convolu
 width: 0.25  # 1.0 = VGG16's 64..512 channels
 pixel_path: false  # the seed's FCN-8s; true: a per-pixel path from the inputs joined with the FCN's context
 blank_depth: false  # baseline: train and evaluate with the depth channel zeroed
+ik_channels: false  # the seed's 8 input channels
+path_channels: false

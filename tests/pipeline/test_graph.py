@@ -155,7 +155,15 @@ def test_the_reason_loss_gives_train_the_label_reasons_and_touches_train_and_eva
     tasks = build_tasks(compose_config(["+experiment=smoke", "+train.reason_weight=0.1"]))
     (train,) = [t for t in tasks if t.stage == "train"]
     read = {name.split("/")[0] for name in train.inputs}
-    assert read == {"encode@train", "encode@val", "grasps@train", "plan_check@train"}
     assert _changed(base, _keys(["+train.reason_weight=0.1"])) == ["evaluate", "train"]
     (default,) = [t for t in build_tasks(compose_config(["+experiment=smoke"])) if t.stage == "train"]
-    assert {name.split("/")[0] for name in default.inputs} == {"encode@train", "encode@val"}
+    # the default model reads the IK solutions and the scenes (its IK and path channels), not the reasons
+    default_read = {name.split("/")[0] for name in default.inputs}
+    assert default_read == {"encode@train", "encode@val", "grasps@train", "grasps@val", "ik@train", "ik@val",
+                            "scene@train", "scene@val"}
+    assert read == default_read | {"plan_check@train"}
+    seed_inputs = ["model.ik_channels=false", "model.path_channels=false"]
+    (seed,) = [t for t in build_tasks(compose_config(["+experiment=smoke", *seed_inputs, "+train.reason_weight=0.1"]))
+               if t.stage == "train"]
+    assert {name.split("/")[0] for name in seed.inputs} == {"encode@train", "encode@val", "grasps@train",
+                                                            "plan_check@train"}

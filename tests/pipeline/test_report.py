@@ -275,7 +275,7 @@ def test_rows_labelled_by_an_older_ik_are_named_apart(tmp_path, monkeypatch):
 
 
 def test_ik_channel_rows_meet_baselines_that_read_the_ik_channels_too():
-    from pipeline.report import _baseline_variant, find_variant
+    from pipeline.report import _baseline_variant, _verdict, baseline_checks, find_variant
 
     def variant(name: str, blank_depth: bool = False) -> dict:
         row = _row("varied_tabletop", train=1200, blank_depth=blank_depth)
@@ -290,9 +290,18 @@ def test_ik_channel_rows_meet_baselines_that_read_the_ik_channels_too():
     assert find_variant(rows, full, "context_free_ik") is cf
     assert find_variant(rows, full, "blind") is blind and find_variant(rows, plain_full, "blind") is plain_blind
     assert find_variant(rows, plain_full, _baseline_variant(plain_full, "context_free")) is plain_cf
-    # with the path channels too: their own context-free and blanked twins, not the IK-only ones
+    # with the path channels too: their own blanked twin; their context-free baseline is the IK-only one (the
+    # path channels read the depth image along the path, so a per-pixel model with them sees other objects),
+    # and the per-pixel model with the same path channels is a third baseline the verdict names
     path_full, path_cf = variant("fcn_pixel_ik_path"), variant("context_free_ik_path")
     path_blind = variant("fcn_pixel_ik_path", blank_depth=True)
     rows += [path_full, path_cf, path_blind]
-    assert find_variant(rows, path_full, _baseline_variant(path_full, "context_free")) is path_cf
+    assert find_variant(rows, path_full, _baseline_variant(path_full, "context_free")) is cf
     assert find_variant(rows, path_full, "blind") is path_blind and find_variant(rows, full, "blind") is blind
+    for row, accuracy in ((path_full, 0.9), (cf, 0.6), (path_blind, 0.7), (path_cf, 0.92)):
+        row["metrics"]["scene_dependent"] = {"accuracy": accuracy, "n_proposals": 500, "share": 0.3}
+    checks = dict(baseline_checks(path_full, rows))
+    assert checks["beats the per-pixel model with the same path channels on scene-dependent proposals (90.0 vs 92.0)"] is False
+    assert checks["beats the context-free (1x1 convs) baseline on scene-dependent proposals (90.0 vs 60.0)"] is True
+    assert "fails: beats the per-pixel model with the same path channels" in _verdict(path_full, rows)
+    assert not any("path channels" in what for what, _ in baseline_checks(full, rows))
