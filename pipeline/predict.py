@@ -10,7 +10,8 @@ validation scenes for this model (its target safety, e.g. 0.95), found in the sa
 
 --trajectory also writes the snap path (q_start -> q_goal waypoints) of one proposal, for execution;
 it needs the camera and robot, taken from a scene artifact (--scene), as a model trained with
-model.path_channels does (each goal's straight path against the depth image)."""
+model.path_channels does (each goal's straight path against the depth image; the default model), and the
+IK of proposals given by their grasp poses (columns x, y, z, qx, qy, qz, qw) rather than their IK solutions."""
 from __future__ import annotations
 
 import argparse
@@ -26,8 +27,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pipeline.predict", description=__doc__.split("\n")[0])
     parser.add_argument("--checkpoint", required=True, type=Path, help="a train artifact folder")
     parser.add_argument("--depth", required=True, type=Path, help=".npy in metres or .png in millimetres")
-    parser.add_argument("--proposals", required=True, type=Path, help=".parquet or .csv: u, v, theta, sigma, nx, ny, nz (and q0..q{J-1}, ik_ok: each "
-                        "goal's IK solution, for a model trained with model.ik_channels)")
+    parser.add_argument("--proposals", required=True, type=Path, help=".parquet or .csv: u, v, theta, sigma, nx, ny, nz (and, for a model trained with "
+                        "model.ik_channels, the default, each goal's IK solution q0..q{J-1}, ik_ok, or its pose x, y, z, "
+                        "qx, qy, qz, qw (world_from_tcp), whose IK the predictor solves given --scene)")
     parser.add_argument("--out", type=Path, default=None, help="CSV of the proposals with a column p (default: stdout)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threshold", default="calibrated",
@@ -48,10 +50,10 @@ def main(argv: list[str] | None = None) -> int:
         depth = load_depth(args.depth)
         proposals = load_proposals(args.proposals)
         camera = robot = None
-        if predictor.path_channels is not None:  # the model checks each goal's path against the depth image
-            if args.scene is None:
-                raise ValueError("this model reads the path channels (trained with model.path_channels): pass --scene, "
-                                 "a scene artifact with the camera and the robot")
+        if predictor.path_channels is not None and args.scene is None:  # each goal's path against the depth image
+            raise ValueError("this model reads the path channels (trained with model.path_channels): pass --scene, "
+                             "a scene artifact with the camera and the robot")
+        if args.scene is not None:  # the camera and the robot: for the path channels and a grasp pose's IK
             camera, robot = _scene_camera_and_robot(args.scene)
         started = time.perf_counter()
         p = predictor.predict(depth, proposals, camera, robot)

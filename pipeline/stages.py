@@ -508,6 +508,17 @@ def _with_ik_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
     return np.concatenate([x, np.stack(extra)], axis=1)
 
 
+def _ik_solver(inputs: dict) -> dict:
+    """The IKParams (as a dict) that solved the training goals, from an ik@train artifact's own params: recorded
+    in the train artifact, so that the predictor solves a grasp pose's IK as the labels were made."""
+    from dataclasses import asdict
+
+    from components.robot.ik import IKParams
+
+    ik = dict(inputs[min(n for n in inputs if n.startswith("ik@train/"))].attrs["params"]["ik"])
+    return asdict(IKParams.from_dict({**ik, "seed": ik_restart_seed(ik)}))
+
+
 def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
     """[N, H, W] uint8: each training scene's plan_check reason at its proposals' pixels (0 elsewhere), the
     scenes in _stack's order."""
@@ -520,7 +531,7 @@ def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
     return out
 
 
-@register("train", "3", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
+@register("train", "4", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
           optional_inputs={"grasps@train": lambda p: _reads_reasons(p) or _reads_ik(p), "plan_check@train": _reads_reasons,
                            "ik@train": _reads_ik, "grasps@val": _reads_ik, "ik@val": _reads_ik,
                            "scene@train": _reads_path, "scene@val": _reads_path},
@@ -580,6 +591,7 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
                                 "blank_depth": blank_depth, "checkpoint_format": "safetensors",
                                 **({"path_channels": asdict(path_params)} if path_params is not None else {}),
+                                **({"ik_solver": _ik_solver(inputs)} if _reads_ik(params) else {}),
                                 **({"best_epoch": result.best_epoch, "best_metric": keep_best} if keep_best else {}),
                                 **({"epochs_trained": len(result.history), "patience": patience} if patience else {}),
                                 **_torch_runtime(ctx)})

@@ -174,6 +174,22 @@ def test_the_default_model_reads_the_ik_and_path_channels(smoke):
     np.testing.assert_allclose(p, np.asarray(evaluate["proposals/p"])[scenes == 0], atol=1e-5)
     with pytest.raises(ValueError, match="model.path_channels"):
         predictor.predict(np.asarray(render["depth"]), proposals)
+    # given the grasp poses instead of the IK solutions, the predictor solves them with the settings the train
+    # artifact recorded, as the ik stage did (the pose's round trip through a quaternion moves its last bits)
+    from scipy.spatial.transform import Rotation
+
+    assert train.attrs["ik_solver"]["restarts"] == 8
+    pose = np.asarray(grasps["pose"])
+    posed = Proposals(proposals.uv, proposals.theta, proposals.sigma, proposals.normal,
+                      pose=Proposals.from_table(dict(
+                          zip("xyz", pose[:, :3, 3].T),
+                          **dict(zip(("qx", "qy", "qz", "qw"), Rotation.from_matrix(pose[:, :3, :3]).as_quat().T)),
+                          u=proposals.uv[:, 0], v=proposals.uv[:, 1], theta=proposals.theta, sigma=proposals.sigma,
+                          nx=proposals.normal[:, 0], ny=proposals.normal[:, 1], nz=proposals.normal[:, 2])).pose)
+    solved = predictor.solve_ik(posed, robot)
+    assert (solved.ik_ok == proposals.ik_ok).mean() >= 0.98
+    p_posed = predictor.predict(np.asarray(render["depth"]), posed, camera, robot)
+    assert (np.abs(p_posed - p) < 0.01).mean() >= 0.95
     proc = run_pipeline(base / "path_alone", store, "model.ik_channels=false", check=False)
     assert proc.returncode != 0 and "model.path_channels needs model.ik_channels=true" in proc.stderr
     assert not (base / "path_alone" / "manifest.json").exists()

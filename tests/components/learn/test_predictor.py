@@ -194,3 +194,26 @@ def test_a_model_with_ik_channels_reads_each_proposals_ik_solution(tmp_path):
         Proposals.from_table(with_ik.drop(columns=["ik_ok"]))
     with pytest.raises(ValueError, match="without gaps"):
         Proposals.from_table(with_ik.drop(columns=["q3"]))
+
+
+def test_grasp_poses_are_read_from_position_and_quaternion_columns():
+    """x, y, z, qx, qy, qz, qw (scalar last) give each proposal's world_from_tcp; a partial or non-unit pose
+    is named."""
+    from scipy.spatial.transform import Rotation
+
+    _, table = _scene()
+    rng = np.random.default_rng(2)
+    rotations = Rotation.random(len(table), random_state=3)
+    position = rng.uniform(-1, 1, (len(table), 3))
+    quat = rotations.as_quat()
+    posed = table.assign(x=position[:, 0], y=position[:, 1], z=position[:, 2],
+                         qx=quat[:, 0], qy=quat[:, 1], qz=quat[:, 2], qw=quat[:, 3])
+    proposals = Proposals.from_table(posed)
+    np.testing.assert_allclose(proposals.pose[:, :3, :3], rotations.as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(proposals.pose[:, :3, 3], position)
+    np.testing.assert_array_equal(proposals.pose[:, 3], np.tile([0, 0, 0, 1], (len(table), 1)))
+    assert Proposals.from_table(table).pose is None
+    with pytest.raises(ValueError, match=r"missing \['qw'\]"):
+        Proposals.from_table(posed.drop(columns=["qw"]))
+    with pytest.raises(ValueError, match="unit quaternion"):
+        Proposals.from_table(posed.assign(qw=posed["qw"] * 2))
