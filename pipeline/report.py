@@ -104,15 +104,17 @@ def _conf_value(relative: str, dotted: str):
 
 
 def training_settings(config: dict) -> str:
-    """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha and
-    weight decay of conf/config.yaml, the corpus's own instances a class, the model's own context channels
+    """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha of the
+    experiment's file or else conf/config.yaml, weight decay of conf/config.yaml, the corpus's own instances a class, the model's own context channels
     and pixel-path width; a constant rate and no weight average and no reason loss, which are absent there),
     as a short label; rows pair with baselines of the same settings only
     ("" for the defaults)."""
     parts = []
     train = config.get("train") or {}
     corpus = config.get("corpus") or {}
-    default_alpha = _conf_value("config.yaml", "loss.alpha")
+    # the experiment's own alpha where its file sets one (varied_tabletop, tabletop_3dnet: 0.5), else the project's
+    experiment_alpha = _conf_value(f"experiment/{config.get('name')}.yaml", "loss.alpha") if config.get("name") else None
+    default_alpha = experiment_alpha if experiment_alpha is not None else _conf_value("config.yaml", "loss.alpha")
     alpha = (config.get("loss") or {}).get("alpha", default_alpha)
     if alpha != default_alpha:
         parts.append(f"loss.alpha={alpha}")

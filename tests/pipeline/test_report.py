@@ -169,6 +169,10 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"loss": {"alpha": 0.25}, "train": {}}) == ""
     assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "cosine"}}) == \
         "loss.alpha=0.5, lr cosine"
+    # an experiment that sets its own alpha (tabletop_3dnet: 0.5) is named only where a run differs from it
+    assert training_settings({"name": "tabletop_3dnet", "loss": {"alpha": 0.5}, "train": {}}) == ""
+    assert training_settings({"name": "tabletop_3dnet", "loss": {"alpha": 0.25}, "train": {}}) == "loss.alpha=0.25"
+    assert training_settings({"name": "tabletop_mugs", "loss": {"alpha": 0.5}, "train": {}}) == "loss.alpha=0.5"
     assert training_settings({"train": {"ema_decay": 0.999}}) == "weight average 0.999"
     assert training_settings({"train": {"reason_weight": 0.1}}) == "reason loss 0.1"
     assert training_settings({"train": {"weight_decay": 0.0005},
