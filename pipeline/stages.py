@@ -398,12 +398,6 @@ def encode_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
 # ---------------------------------------------------------------- aggregate stages
 
 
-def _stack(inputs: dict, prefix: str):
-    views = [inputs[name] for name in sorted(inputs) if name.startswith(prefix)]
-    return (np.stack([v["x"] for v in views]), np.stack([v["y"] for v in views]),
-            np.stack([v["mask"] for v in views]))
-
-
 MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidden", "proposal_pixels",
                            "point_features", "scan_channels", "scan_spread")
 
@@ -478,34 +472,43 @@ def _reads_path(params: dict) -> bool:
     return bool((params.get("model") or {}).get("path_channels", False))
 
 
-def _with_path_channels(x: np.ndarray, inputs: dict, role: str, params) -> np.ndarray:
-    """x [N, C, H, W] with each scene's path channels appended (components/learn/path_channels.py, with
-    PathChannelParams `params`), from its depth channel as the model sees it (zeroed for the depth-blanked
-    baseline), its camera and robot, and its IK solutions; the scenes in _stack's order."""
+def _model_inputs(inputs: dict, role: str, params: dict, blank_depth: bool, path_params=None):
+    """(x [N, C, H, W] float32, y [N, H, W], mask [N, H, W]) of the role's scenes (encode@role names sorted):
+    the 8 encoded channels (depth zeroed for the depth-blanked baseline), then the IK channels where the
+    model reads them (`model.ik_channels`: encode.ik_channels), then the path channels (`path_params`, a
+    PathChannelParams, or None: components/learn/path_channels.py, from the depth channel as the model sees
+    it, the scene's camera and robot and its IK solutions). One array at its final size, filled scene by
+    scene: the default model's 24 channels of 2,400 scenes at 160x120 are 4.4 GB, and copies to append
+    channels would hold two such arrays at once."""
+    from components.learn.encode import blank_depth_channel, ik_channels
     from components.learn.path_channels import path_channels
     from components.planning.depth import DepthRobot
 
     positions = sorted(n.split("/", 1)[1] for n in inputs if n.startswith(f"encode@{role}/"))
-    extra = []
+    first = inputs[f"encode@{role}/{positions[0]}"]
+    c_encoded, (h, w) = first["x"].shape[0], first["x"].shape[1:]
+    reads_ik = _reads_ik(params)
+    c_ik = int(inputs[f"ik@{role}/{positions[0]}"]["q"].shape[1]) + 1 if reads_ik else 0
+    c_path = path_params.n_channels if path_params is not None else 0
+    x = np.empty((len(positions), c_encoded + c_ik + c_path, h, w), dtype=np.float32)
+    y = np.empty((len(positions), h, w), dtype=first["y"].dtype)
+    mask = np.empty((len(positions), h, w), dtype=first["mask"].dtype)
     for i, position in enumerate(positions):
-        scene, ik = inputs[f"scene@{role}/{position}"], inputs[f"ik@{role}/{position}"]
-        model = robot_model(scene)
-        robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
-            canonical_json(scene.attrs["robot"]), lambda: DepthRobot(model))
-        extra.append(path_channels(x[i, 0], scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
-                                   inputs[f"grasps@{role}/{position}"]["uv"], ik["q"], ik["ok"], params))
-    return np.concatenate([x, np.stack(extra)], axis=1)
-
-
-def _with_ik_channels(x: np.ndarray, inputs: dict, role: str) -> np.ndarray:
-    """x [N, 8, H, W] with each scene's IK channels appended ([N, 8 + J + 1, H, W]; encode.ik_channels),
-    the scenes in _stack's order (encode@role/ names sorted)."""
-    from components.learn.encode import ik_channels
-
-    positions = sorted(n.split("/", 1)[1] for n in inputs if n.startswith(f"encode@{role}/"))
-    extra = [ik_channels(x.shape[2:], inputs[f"grasps@{role}/{p}"]["uv"], inputs[f"ik@{role}/{p}"]["q"],
-                         inputs[f"ik@{role}/{p}"]["ok"]) for p in positions]
-    return np.concatenate([x, np.stack(extra)], axis=1)
+        encoded = inputs[f"encode@{role}/{position}"]
+        x[i, :c_encoded], y[i], mask[i] = encoded["x"], encoded["y"], encoded["mask"]
+        if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
+            blank_depth_channel(x[i, :c_encoded])
+        if not reads_ik:
+            continue
+        uv, ik = inputs[f"grasps@{role}/{position}"]["uv"], inputs[f"ik@{role}/{position}"]
+        x[i, c_encoded:c_encoded + c_ik] = ik_channels((h, w), uv, ik["q"], ik["ok"])
+        if path_params is not None:
+            scene = inputs[f"scene@{role}/{position}"]
+            robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
+                canonical_json(scene.attrs["robot"]), lambda: DepthRobot(robot_model(scene)))
+            x[i, c_encoded + c_ik:] = path_channels(x[i, 0], scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
+                                                    uv, ik["q"], ik["ok"], path_params)
+    return x, y, mask
 
 
 def _ik_solver(inputs: dict) -> dict:
@@ -521,7 +524,7 @@ def _ik_solver(inputs: dict) -> dict:
 
 def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
     """[N, H, W] uint8: each training scene's plan_check reason at its proposals' pixels (0 elsewhere), the
-    scenes in _stack's order."""
+    scenes in _model_inputs' order."""
     names = sorted(n for n in inputs if n.startswith("encode@train/"))
     out = np.zeros((len(names), *shape), dtype=np.uint8)
     for i, name in enumerate(names):
@@ -544,26 +547,15 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     `checkpoint` holds the weights as a safetensors file (its header also holds the model config)."""
     from dataclasses import asdict
 
-    from components.learn.encode import blank_depth_channel
     from components.learn.path_channels import PathChannelParams
     from components.learn.train import state_dict_to_bytes, train_fcn
 
-    x, y, mask = _stack(inputs, "encode@train/")
-    val = _stack(inputs, "encode@val/") if any(n.startswith("encode@val/") for n in inputs) else None
     blank_depth = bool(params["model"].get("blank_depth", False))
-    if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
-        blank_depth_channel(x)
-        if val is not None:
-            blank_depth_channel(val[0])
-    if _reads_ik(params):  # `model.ik_channels`: each proposal's IK solution as input channels
-        x = _with_ik_channels(x, inputs, "train")
-        if val is not None:
-            val = (_with_ik_channels(val[0], inputs, "val"), *val[1:])
+    # `model.path_channels`: the straight path against the depth image (with the IK channels)
     path_params = PathChannelParams() if _reads_path(params) else None
-    if path_params is not None:  # `model.path_channels`: the straight path against the depth image
-        x = _with_path_channels(x, inputs, "train", path_params)
-        if val is not None:
-            val = (_with_path_channels(val[0], inputs, "val", path_params), *val[1:])
+    x, y, mask = _model_inputs(inputs, "train", params, blank_depth, path_params)
+    val = (_model_inputs(inputs, "val", params, blank_depth, path_params)
+           if any(n.startswith("encode@val/") for n in inputs) else None)
     # The seed follows the training set's keys and the experiment seed, nothing global. `+train.replicate=N`
     # (absent from the config, so default keys stay) retrains the same data from another initialisation and
     # batch order: the run-to-run spread of a row.
@@ -635,7 +627,6 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.breakdown import proposal_breakdown
     from components.evaluate.metrics import binary_metrics
     from components.evaluate.ranking import accuracy_threshold, auroc, average_precision, calibrate_threshold
-    from components.learn.encode import blank_depth_channel
     from components.learn.path_channels import PathChannelParams
     from components.learn.train import load_state_dict_bytes, predict_proba
 
@@ -643,14 +634,11 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     trained = inputs["train"]
     state = load_state_dict_bytes(trained["checkpoint"].tobytes())
 
+    # the path channels with the settings the model was trained with, as the predictor does
+    path_params = PathChannelParams(**trained.attrs["path_channels"]) if _reads_path(params) else None
+
     def predict(role: str):
-        x, y, mask = _stack(inputs, f"encode@{role}/")
-        if trained.attrs.get("blank_depth"):
-            blank_depth_channel(x)
-        if _reads_ik(params):
-            x = _with_ik_channels(x, inputs, role)
-        if _reads_path(params):  # with the settings the model was trained with, as the predictor does
-            x = _with_path_channels(x, inputs, role, PathChannelParams(**trained.attrs["path_channels"]))
+        x, y, mask = _model_inputs(inputs, role, params, bool(trained.attrs.get("blank_depth")), path_params)
         return predict_proba(state, trained.attrs["model"], x, device=ctx.device), y, mask
 
     p, y, mask = predict("test")
