@@ -5,8 +5,9 @@
 
 The standard scene (train scene `--seed` of the default config) at the given image size: depth from
 pybullet, every grasp proposal the sampler makes there (capped at --target). Times
-`ReachabilityPredictor.predict(depth, proposals)` (encode the 8-channel image, one forward pass, read
-p at the proposals' pixels; best of --repeat after one warm-up call) and the labeller on the same
+`ReachabilityPredictor.predict(depth, proposals, camera, robot)` (encode the 8-channel image; for a model
+with the IK and path channels, the default since session 15, solve each grasp pose's IK and compute the path
+channels; one forward pass, read p at the proposals' pixels; best of --repeat after one warm-up call) and the labeller on the same
 proposals: ik + prune + plan_check (snap) plus the scene's checker setup, with collision=fast and
 collision=exact (best of --repeat each). Prints both per scene and the ratios, beside the seed's
 189.4 s per scene. Without --checkpoint the network has fresh weights of the same architecture (the
@@ -51,7 +52,10 @@ def main() -> None:
 
     geometry, camera, grasps, cfg = standard_scene(args.width, args.height, args.seed, args.target)
     depth = render_depth(geometry, camera, cfg["render"]["backend"], cfg["render"]["near"], cfg["render"]["far"])
-    proposals = Proposals(grasps.uv, grasps.theta, grasps.sigma, grasps.normal)
+    # the grasp poses too: a model with the IK channels (the default) solves their IK in the predictor, and the
+    # path channels read the camera and the robot (as `python -m pipeline.predict --scene` gives them)
+    proposals = Proposals(grasps.uv, grasps.theta, grasps.sigma, grasps.normal, pose=grasps.pose)
+    robot_attrs = RobotSpec.from_config(cfg["robot"]).to_attrs()
     if args.checkpoint is not None:
         predictor = ReachabilityPredictor.from_checkpoint(args.checkpoint, device=args.device)
     else:
@@ -61,7 +65,7 @@ def main() -> None:
         predictor = ReachabilityPredictor(build_model(model_config).state_dict(), model_config, device=args.device)
 
     def predict():
-        p = predictor.predict(depth, proposals)
+        p = predictor.predict(depth, proposals, camera, robot_attrs)
         if args.device.startswith("cuda"):
             torch.cuda.synchronize()
         return p
