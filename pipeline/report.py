@@ -105,8 +105,8 @@ def _conf_value(relative: str, dotted: str):
 
 def training_settings(config: dict) -> str:
     """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha of the
-    experiment's file or else conf/config.yaml, weight decay of conf/config.yaml, the corpus's own instances a class, the model's own context channels
-    and pixel-path width; a constant rate and no weight average and no reason loss, which are absent there),
+    experiment's file or else conf/config.yaml, weight decay of conf/config.yaml, the corpus's own instances a
+    class, the model's own context channels and pixel-path width; a constant rate and no weight average and no reason loss, which are absent there),
     as a short label; rows pair with baselines of the same settings only
     ("" for the defaults)."""
     parts = []

@@ -166,7 +166,6 @@ class ReachabilityPredictor:
             p = torch.sigmoid(self.model(x)[0, 0]).cpu().numpy()
         return p[proposals.uv[:, 1], proposals.uv[:, 0]].astype(np.float32)
 
-
     def solve_ik(self, proposals: Proposals, robot: dict) -> Proposals:
         """The proposals with q and ik_ok solved from their poses, by the IK settings the model's training goals
         were solved with (so that a goal gets the solution its label was made from)."""
