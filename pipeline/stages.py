@@ -429,13 +429,36 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
     return patience
 
 
+# `+model.path_samples=N` (configurations along each path, a multiple of 4) and `+model.path_footprint=true` (the
+# gap over each sphere's image footprint): components/learn/path_channels.py; absent, the defaults (8, false)
+PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint"}
+
+
+def path_channel_params(model: dict):
+    """The PathChannelParams of a model subtree with `model.path_channels`, or None without; bad settings raise
+    naming the key."""
+    from components.learn.path_channels import PathChannelParams
+
+    set_keys = [k for k in PATH_CHANNEL_KEYS if k in model]
+    if not model.get("path_channels", False):
+        if set_keys:
+            raise ValueError(f"model.{set_keys[0]} needs model.path_channels=true")
+        return None
+    samples, footprint = model.get("path_samples", 8), model.get("path_footprint", False)
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4 or samples % 4:
+        raise ValueError(f"model.path_samples must be a positive multiple of 4 (the path's 4 parts), got {samples!r}")
+    if not isinstance(footprint, bool):
+        raise ValueError(f"model.path_footprint must be true or false, got {footprint!r}")
+    return PathChannelParams(samples=samples, footprint=footprint)
+
+
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):
     """TrainParams from the train stage's config subtrees (model, train, loss); also the config check."""
     from components.learn.params import TrainParams
 
     model = params["model"]
     unknown = sorted(set(model) - {"name", "width", "blank_depth", "ik_channels", "path_channels",
-                                   *MODEL_ARCHITECTURE_KEYS})
+                                   *PATH_CHANNEL_KEYS, *MODEL_ARCHITECTURE_KEYS})
     if unknown:
         raise ValueError(f"model: unknown key(s) {', '.join(map(repr, unknown))}")
     for flag in ("ik_channels", "path_channels"):
@@ -444,6 +467,7 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
     if model.get("path_channels", False) and not model.get("ik_channels", False):
         raise ValueError("model.path_channels needs model.ik_channels=true (the path ends in each goal's IK "
                          "solution, and the IK channels say which goals have one)")
+    path_channel_params(model)  # its checks, before any task runs
     architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
     train = {k: v for k, v in params["train"].items() if k not in ("replicate", "keep_best", "patience")}
     replicate = params["train"].get("replicate", 0)
@@ -547,12 +571,11 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     `checkpoint` holds the weights as a safetensors file (its header also holds the model config)."""
     from dataclasses import asdict
 
-    from components.learn.path_channels import PathChannelParams
     from components.learn.train import state_dict_to_bytes, train_fcn
 
     blank_depth = bool(params["model"].get("blank_depth", False))
     # `model.path_channels`: the straight path against the depth image (with the IK channels)
-    path_params = PathChannelParams() if _reads_path(params) else None
+    path_params = path_channel_params(params["model"])
     x, y, mask = _model_inputs(inputs, "train", params, blank_depth, path_params)
     val = (_model_inputs(inputs, "val", params, blank_depth, path_params)
            if any(n.startswith("encode@val/") for n in inputs) else None)

@@ -11,7 +11,11 @@ path (the start excluded, the goal included), each sphere's centre projected int
     gap   = depth at its pixel - centre's depth - radius  (> 0: the sphere lies in front of the surface)
     shell = 1 if the sphere overlaps [surface, surface + shell_depth] along the ray, else 0
 
-(no return, behind the camera or outside the view: gap = +clip, shell = 0). Per quarter of the path:
+(no return, behind the camera or outside the view: gap = +clip, shell = 0). With `footprint`, the gap reads
+the nearest surface over the sphere's footprint in the image (a square of half-width >= the projected
+radius, from min-pooled depth) instead of the centre's pixel alone, so a sphere passing beside a thin
+object sees it; gap > 0 then says the whole sphere lies in front of every surface it covers, which is
+free space. Per quarter of the path:
 the smallest gap over its samples and spheres (clipped to +-clip, divided by clip) and the largest share
 of the spheres in a shell at one of its samples;
 so 2 x `segments` channels at each solved proposal's pixel, 0 elsewhere and for unsolved goals. Only
@@ -31,6 +35,7 @@ class PathChannelParams:
     segments: int = 4  # path parts with their own channels (samples must be a multiple)
     clip: float = 0.2  # metres: gaps beyond +-clip are clipped
     shell_depth: float = 0.05  # metres behind a visible surface counted as its solid shell
+    footprint: bool = False  # gap from the nearest surface over the sphere's image footprint, not its centre pixel
 
     def __post_init__(self):
         if self.samples < 1 or self.segments < 1 or self.samples % self.segments:
@@ -42,6 +47,33 @@ class PathChannelParams:
     @property
     def n_channels(self) -> int:
         return 2 * self.segments
+
+
+# half-widths (pixels) of the min-pooled depth images the footprint gap reads: a sphere reads the first one at
+# least as wide as its projected radius (conservative: never narrower than the sphere)
+FOOTPRINT_HALF_WIDTHS = (0, 1, 2, 3, 4, 6, 8, 11, 16, 23, 32, 45, 64)
+PATH_CHUNK_CONFIGS = 256  # path configurations a chunk: [256, S] tensors of ~290 spheres, ~300 kB each
+
+
+def _nearest_surface_over_footprint(image, u, v, z, radius, inside, camera):
+    """The nearest return over each sphere's footprint: image [H, W] (0 = no return), u, v, z [N, S] (pixel and
+    camera depth of the centres), radius [1, S]; only where inside. Returns (depth [N, S], seen [N, S] bool:
+    some pixel of the footprint has a return)."""
+    import torch.nn.functional as F
+
+    far = torch.where(image > 0, image, torch.full_like(image, float("inf")))[None, None]
+    rho = radius * max(camera.fx, camera.fy) / torch.where(inside, z, torch.ones_like(z))  # projected radius, px
+    widths = torch.as_tensor(FOOTPRINT_HALF_WIDTHS, dtype=rho.dtype, device=rho.device)
+    level = torch.searchsorted(widths, rho.contiguous()).clamp_max(len(widths) - 1)
+    near = torch.full_like(z, float("inf"))
+    for i, k in enumerate(FOOTPRINT_HALF_WIDTHS):
+        rows = inside & (level == i)
+        if not rows.any():
+            continue
+        pooled = far[0, 0] if k == 0 else -F.max_pool2d(-far, 2 * k + 1, stride=1, padding=k)[0, 0]
+        near[rows] = pooled[v[rows], u[rows]]
+    seen = inside & torch.isfinite(near)
+    return torch.where(seen, near, torch.zeros_like(near)), seen
 
 
 def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
@@ -67,33 +99,43 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
         raise ValueError("path channels: q contains NaN or inf for a solved goal")
     model = robot.model
     dtype = model.dtype
+    n, per = len(solved), params.samples // params.segments
+    gap_min = np.empty((n, params.segments), dtype=np.float32)
+    shell_share = np.empty((n, params.segments), dtype=np.float32)
     with torch.no_grad():
         fractions = torch.arange(1, params.samples + 1, dtype=torch.float64) / params.samples  # [K]
         start = torch.as_tensor(np.asarray(q_start, dtype=np.float64).reshape(1, 1, -1))
-        goal = torch.as_tensor(q[solved].astype(np.float64))[:, None]  # [n, 1, J]
-        configs = (start + fractions[None, :, None] * (goal - start)).reshape(-1, q.shape[1])  # [n K, J]
-        centers = model.points_on_links(configs.to(device=model.device, dtype=dtype), robot.groups)  # [n K, S, 3]
         world_from_camera = torch.as_tensor(np.asarray(camera.world_from_camera), dtype=dtype, device=model.device)
         rot, origin = world_from_camera[:3, :3], world_from_camera[:3, 3]
-        cam = (centers - origin) @ rot  # camera frame: R^T (p - t), row vectors
-        z = cam[..., 2]
-        front = z > 1e-3
-        zs = torch.where(front, z, torch.ones_like(z))
-        u = torch.floor(cam[..., 0] / zs * camera.fx + camera.cx).long()
-        v = torch.floor(cam[..., 1] / zs * camera.fy + camera.cy).long()
-        inside = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
         image = torch.as_tensor(depth, device=model.device, dtype=dtype)
-        surface = torch.zeros_like(z)
-        surface[inside] = image[v[inside], u[inside]]
-        seen = inside & (surface > 0)
+        flat_image = image.reshape(-1)
         radius = robot.radii.to(dtype)[None]  # [1, S]
-        gap = torch.where(seen, surface - z - radius, torch.full_like(z, params.clip))
-        shell = seen & (z + radius >= surface) & (z - radius <= surface + params.shell_depth)
-        n, per = len(solved), params.samples // params.segments
-        gap = gap.reshape(n, params.segments, per * gap.shape[-1])
-        shell = shell.reshape(n, params.segments, per, shell.shape[-1])
-        gap_min = (gap.amin(dim=2).clamp(-params.clip, params.clip) / params.clip).cpu().numpy()  # [n, segments]
-        shell_share = shell.to(dtype).mean(dim=3).amax(dim=2).cpu().numpy()  # the worst sample's share of spheres
+        # proposals in chunks: the [chunk K, S] tensors stay in cache (S is ~290 spheres for the Panda)
+        chunk = max(1, PATH_CHUNK_CONFIGS // params.samples)
+        for lo in range(0, n, chunk):
+            goal = torch.as_tensor(q[solved[lo:lo + chunk]].astype(np.float64))[:, None]  # [c, 1, J]
+            configs = (start + fractions[None, :, None] * (goal - start)).reshape(-1, q.shape[1])  # [c K, J]
+            centers = model.points_on_links(configs.to(device=model.device, dtype=dtype), robot.groups)  # [c K, S, 3]
+            cam = (centers - origin) @ rot  # camera frame: R^T (p - t), row vectors
+            z = cam[..., 2]
+            front = z > 1e-3
+            zs = torch.where(front, z, torch.ones_like(z))
+            u = torch.floor(cam[..., 0] / zs * camera.fx + camera.cx).long()
+            v = torch.floor(cam[..., 1] / zs * camera.fy + camera.cy).long()
+            inside = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            surface = torch.where(inside, flat_image[v.clamp(0, h - 1) * w + u.clamp(0, w - 1)], torch.zeros_like(z))
+            seen = surface > 0  # inside the view, with a return
+            if params.footprint:
+                near, near_seen = _nearest_surface_over_footprint(image, u, v, z, radius, inside, camera)
+                gap = torch.where(near_seen, near - z - radius, torch.full_like(z, params.clip))
+            else:
+                gap = torch.where(seen, surface - z - radius, torch.full_like(z, params.clip))
+            shell = seen & (z + radius >= surface) & (z - radius <= surface + params.shell_depth)
+            c = len(goal)
+            gap = gap.reshape(c, params.segments, per * gap.shape[-1])
+            shell = shell.reshape(c, params.segments, per, shell.shape[-1])
+            gap_min[lo:lo + c] = (gap.amin(dim=2).clamp(-params.clip, params.clip) / params.clip).cpu().numpy()
+            shell_share[lo:lo + c] = shell.to(dtype).mean(dim=3).amax(dim=2).cpu().numpy()  # the worst sample's share
     rows, cols = uv[solved, 1], uv[solved, 0]
     out[: params.segments, rows, cols] = gap_min.T
     out[params.segments:, rows, cols] = shell_share.T

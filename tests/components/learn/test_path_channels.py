@@ -48,3 +48,24 @@ def test_bad_path_channel_inputs_are_refused(robot):
         path_channels(depth, camera, robot, robot.model.q_start.numpy(), [[64, 0]], np.zeros((1, 7)), [True])
     with pytest.raises(ValueError, match="NaN or inf"):
         path_channels(depth, camera, robot, robot.model.q_start.numpy(), [[0, 0]], np.full((1, 7), np.nan), [True])
+
+
+def test_the_footprint_gap_sees_a_thin_object_beside_the_spheres_centres(robot):
+    """A small disc beside the hand's path: in some quarter no sphere centre projects onto it, so the centre-pixel
+    gap finds that quarter clear; the footprint gap (the nearest surface over each sphere's image disc) sees it.
+    The footprint gap is never above the centre one (a minimum over more pixels)."""
+    model = robot.model
+    q_start = model.q_start.numpy()
+    q_goal = (q_start + np.array([1.6, 0.3, 0.0, 0.3, 0.0, -0.2, 0.0])).astype(np.float32)
+    middle = q_start + 0.5 * (q_goal - q_start)
+    hand_mid = model.fk_links(torch.as_tensor(middle[None], dtype=torch.float32))["panda_link7"][0, :3, 3].double().numpy()
+    camera = camera_looking_at(hand_mid)
+    uv, q, ok = np.array([[5, 5]]), q_goal[None], np.array([True])
+    depth = wall_depth(camera, hand_mid + np.array([0.0, 0.1, 0.0]), radius=0.012)
+    centre = path_channels(depth, camera, robot, q_start, uv, q, ok)[:, 5, 5]
+    footprint = path_channels(depth, camera, robot, q_start, uv, q, ok, PathChannelParams(footprint=True))[:, 5, 5]
+    assert depth.any()
+    missed = centre[:4] == 1.0  # quarters whose centres see no return: clear
+    assert missed.any() and (footprint[:4][missed] < 1.0).any()
+    assert (footprint[:4] <= centre[:4]).all()
+    np.testing.assert_array_equal(footprint[4:], centre[4:])  # the shell share reads the centre pixel either way
