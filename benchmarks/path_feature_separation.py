@@ -1,6 +1,6 @@
 """How much of the snap label do the path channels carry, before any training? Settings compared.
 
-    python benchmarks/path_feature_separation.py <run dir> [--role test] [--scenes N] [--samples 8 32] [--footprint 0 1]
+    python benchmarks/path_feature_separation.py <run dir> [--role test] [--scenes N] [--samples 8 32] [--footprint none all arm]
 
 For each scene of a finished run (its render's depth, the image the network sees, its IK solutions), the
 path channels (components/learn/path_channels.py) of every setting, and per proposal two hand-made scores
@@ -41,7 +41,7 @@ def main() -> None:
     parser.add_argument("--role", default="test", help="the scenes' role in the run (test, val, train)")
     parser.add_argument("--scenes", type=int, default=None, help="the first N scenes of that role only")
     parser.add_argument("--samples", type=int, nargs="+", default=[8, 32])
-    parser.add_argument("--footprint", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--footprint", nargs="+", default=["none", "all", "arm"])
     args = parser.parse_args()
     import torch
 
@@ -52,7 +52,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     run = StoredRun(args.run_dir)
-    settings = [PathChannelParams(samples=s, footprint=bool(f)) for s in args.samples for f in args.footprint]
+    settings = [PathChannelParams(samples=s, footprint=f) for s in args.samples for f in args.footprint]
     gap = {p: [] for p in settings}
     shell = {p: [] for p in settings}
     seconds = {p: 0.0 for p in settings}

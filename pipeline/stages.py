@@ -429,8 +429,9 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
     return patience
 
 
-# `+model.path_samples=N` (configurations along each path, a multiple of 4) and `+model.path_footprint=true` (the
-# gap over each sphere's image footprint): components/learn/path_channels.py; absent, the defaults (8, false)
+# `+model.path_samples=N` (configurations along each path, a multiple of 4) and `+model.path_footprint=arm` (none |
+# all | arm: which spheres' gap reads their image footprint): components/learn/path_channels.py; absent, the
+# defaults (8, none)
 PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint"}
 
 
@@ -444,11 +445,13 @@ def path_channel_params(model: dict):
         if set_keys:
             raise ValueError(f"model.{set_keys[0]} needs model.path_channels=true")
         return None
-    samples, footprint = model.get("path_samples", 8), model.get("path_footprint", False)
+    from components.learn.path_channels import FOOTPRINT_MODES
+
+    samples, footprint = model.get("path_samples", 8), model.get("path_footprint", "none")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4 or samples % 4:
         raise ValueError(f"model.path_samples must be a positive multiple of 4 (the path's 4 parts), got {samples!r}")
-    if not isinstance(footprint, bool):
-        raise ValueError(f"model.path_footprint must be true or false, got {footprint!r}")
+    if footprint not in FOOTPRINT_MODES:
+        raise ValueError(f"model.path_footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {footprint!r}")
     return PathChannelParams(samples=samples, footprint=footprint)
 
 

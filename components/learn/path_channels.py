@@ -11,11 +11,13 @@ path (the start excluded, the goal included), each sphere's centre projected int
     gap   = depth at its pixel - centre's depth - radius  (> 0: the sphere lies in front of the surface)
     shell = 1 if the sphere overlaps [surface, surface + shell_depth] along the ray, else 0
 
-(no return, behind the camera or outside the view: gap = +clip, shell = 0). With `footprint`, the gap reads
-the nearest surface over the sphere's footprint in the image (a square of half-width >= the projected
+(no return, behind the camera or outside the view: gap = +clip, shell = 0). With `footprint` "all", the gap
+reads the nearest surface over the sphere's footprint in the image (a square of half-width >= the projected
 radius, from min-pooled depth) instead of the centre's pixel alone, so a sphere passing beside a thin
 object sees it; gap > 0 then says the whole sphere lies in front of every surface it covers, which is
-free space. Per quarter of the path:
+free space. With "arm", only the arm's spheres read their footprint and the hand's read their centre: near
+the goal the hand's footprint covers the grasp target itself, which the hand is meant to touch. Per quarter
+of the path:
 the smallest gap over its samples and spheres (clipped to +-clip, divided by clip) and the largest share
 of the spheres in a shell at one of its samples;
 so 2 x `segments` channels at each solved proposal's pixel, 0 elsewhere and for unsolved goals. Only
@@ -35,7 +37,7 @@ class PathChannelParams:
     segments: int = 4  # path parts with their own channels (samples must be a multiple)
     clip: float = 0.2  # metres: gaps beyond +-clip are clipped
     shell_depth: float = 0.05  # metres behind a visible surface counted as its solid shell
-    footprint: bool = False  # gap from the nearest surface over the sphere's image footprint, not its centre pixel
+    footprint: str = "none"  # none | all | arm: which spheres read the nearest surface over their image footprint
 
     def __post_init__(self):
         if self.samples < 1 or self.segments < 1 or self.samples % self.segments:
@@ -43,36 +45,48 @@ class PathChannelParams:
                              f"({self.segments})")
         if self.clip <= 0 or self.shell_depth <= 0:
             raise ValueError(f"path channels: clip and shell_depth must be positive, got {self.clip}, {self.shell_depth}")
+        if self.footprint not in FOOTPRINT_MODES:
+            raise ValueError(f"path channels: footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {self.footprint!r}")
 
     @property
     def n_channels(self) -> int:
         return 2 * self.segments
 
 
+FOOTPRINT_MODES = ("none", "all", "arm")
 # half-widths (pixels) of the min-pooled depth images the footprint gap reads: a sphere reads the first one at
 # least as wide as its projected radius (conservative: never narrower than the sphere)
 FOOTPRINT_HALF_WIDTHS = (0, 1, 2, 3, 4, 6, 8, 11, 16, 23, 32, 45, 64)
 PATH_CHUNK_CONFIGS = 256  # path configurations a chunk: [256, S] tensors of ~290 spheres, ~300 kB each
 
 
-def _nearest_surface_over_footprint(image, u, v, z, radius, inside, camera):
-    """The nearest return over each sphere's footprint: image [H, W] (0 = no return), u, v, z [N, S] (pixel and
-    camera depth of the centres), radius [1, S]; only where inside. Returns (depth [N, S], seen [N, S] bool:
-    some pixel of the footprint has a return)."""
+def _min_pooled_depth(image):
+    """[L, H, W]: the nearest return within each FOOTPRINT_HALF_WIDTHS square around every pixel (inf: none).
+    A square's minimum is separable (rows, then columns): O(L H W k) rather than O(L H W k^2)."""
     import torch.nn.functional as F
 
     far = torch.where(image > 0, image, torch.full_like(image, float("inf")))[None, None]
+    levels = []
+    for k in FOOTPRINT_HALF_WIDTHS:
+        if k == 0:
+            levels.append(far[0, 0])
+            continue
+        rows = -F.max_pool2d(-far, (1, 2 * k + 1), stride=1, padding=(0, k))
+        levels.append(-F.max_pool2d(-rows, (2 * k + 1, 1), stride=1, padding=(k, 0))[0, 0])
+    return torch.stack(levels)
+
+
+def _nearest_surface_over_footprint(pooled, u, v, z, radius, inside, camera):
+    """The nearest return over each sphere's footprint: pooled [L, H, W] (_min_pooled_depth), u, v, z [N, S]
+    (pixel and camera depth of the centres), radius [1, S]; only where inside. Returns (depth [N, S], seen
+    [N, S] bool: some pixel of the footprint has a return)."""
+    n_levels, h, w = pooled.shape
     rho = radius * max(camera.fx, camera.fy) / torch.where(inside, z, torch.ones_like(z))  # projected radius, px
     widths = torch.as_tensor(FOOTPRINT_HALF_WIDTHS, dtype=rho.dtype, device=rho.device)
-    level = torch.searchsorted(widths, rho.contiguous()).clamp_max(len(widths) - 1)
-    near = torch.full_like(z, float("inf"))
-    for i, k in enumerate(FOOTPRINT_HALF_WIDTHS):
-        rows = inside & (level == i)
-        if not rows.any():
-            continue
-        pooled = far[0, 0] if k == 0 else -F.max_pool2d(-far, 2 * k + 1, stride=1, padding=k)[0, 0]
-        near[rows] = pooled[v[rows], u[rows]]
-    seen = inside & torch.isfinite(near)
+    level = torch.searchsorted(widths, rho.contiguous()).clamp_max(n_levels - 1)
+    index = (level * h + v.clamp(0, h - 1)) * w + u.clamp(0, w - 1)
+    near = torch.where(inside, pooled.reshape(-1)[index], torch.full_like(z, float("inf")))
+    seen = torch.isfinite(near)
     return torch.where(seen, near, torch.zeros_like(near)), seen
 
 
@@ -110,6 +124,10 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
         image = torch.as_tensor(depth, device=model.device, dtype=dtype)
         flat_image = image.reshape(-1)
         radius = robot.radii.to(dtype)[None]  # [1, S]
+        if params.footprint != "none":
+            pooled = _min_pooled_depth(image)  # once per image, shared by every chunk
+            # the spheres that read their footprint: all, or the arm's only (the hand's read their centre)
+            wide = (torch.ones_like(robot.gripper_mask) if params.footprint == "all" else ~robot.gripper_mask)[None]
         # proposals in chunks: the [chunk K, S] tensors stay in cache (S is ~290 spheres for the Panda)
         chunk = max(1, PATH_CHUNK_CONFIGS // params.samples)
         for lo in range(0, n, chunk):
@@ -125,11 +143,12 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             inside = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
             surface = torch.where(inside, flat_image[v.clamp(0, h - 1) * w + u.clamp(0, w - 1)], torch.zeros_like(z))
             seen = surface > 0  # inside the view, with a return
-            if params.footprint:
-                near, near_seen = _nearest_surface_over_footprint(image, u, v, z, radius, inside, camera)
-                gap = torch.where(near_seen, near - z - radius, torch.full_like(z, params.clip))
+            if params.footprint != "none":
+                near, near_seen = _nearest_surface_over_footprint(pooled, u, v, z, radius, inside, camera)
+                nearest, nearest_seen = torch.where(wide, near, surface), torch.where(wide, near_seen, seen)
             else:
-                gap = torch.where(seen, surface - z - radius, torch.full_like(z, params.clip))
+                nearest, nearest_seen = surface, seen
+            gap = torch.where(nearest_seen, nearest - z - radius, torch.full_like(z, params.clip))
             shell = seen & (z + radius >= surface) & (z - radius <= surface + params.shell_depth)
             c = len(goal)
             gap = gap.reshape(c, params.segments, per * gap.shape[-1])

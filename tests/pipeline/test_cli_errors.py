@@ -29,7 +29,7 @@ def _run(tmp_path, *overrides):
     ("device=cuda:x", "device='cuda:x': must be 'cpu', 'cuda' or 'cuda:N'"),
     ("+executor.train_device=cuda:one", "executor.train_device='cuda:one': must be"),
     ("+model.path_samples=30", "model.path_samples must be a positive multiple of 4 (the path's 4 parts), got 30"),
-    ("+model.path_footprint=maybe", "model.path_footprint must be true or false, got 'maybe'"),
+    ("+model.path_footprint=maybe", "model.path_footprint must be one of none, all, arm, got 'maybe'"),
     ("until=enocde", "until: 'enocde' is no stage of this run (its stages: scene, "),
 ])
 def test_invalid_values_are_named(tmp_path, override, message):

@@ -63,9 +63,33 @@ def test_the_footprint_gap_sees_a_thin_object_beside_the_spheres_centres(robot):
     uv, q, ok = np.array([[5, 5]]), q_goal[None], np.array([True])
     depth = wall_depth(camera, hand_mid + np.array([0.0, 0.1, 0.0]), radius=0.012)
     centre = path_channels(depth, camera, robot, q_start, uv, q, ok)[:, 5, 5]
-    footprint = path_channels(depth, camera, robot, q_start, uv, q, ok, PathChannelParams(footprint=True))[:, 5, 5]
+    footprint = path_channels(depth, camera, robot, q_start, uv, q, ok, PathChannelParams(footprint="all"))[:, 5, 5]
+    arm = path_channels(depth, camera, robot, q_start, uv, q, ok, PathChannelParams(footprint="arm"))[:, 5, 5]
     assert depth.any()
     missed = centre[:4] == 1.0  # quarters whose centres see no return: clear
     assert missed.any() and (footprint[:4][missed] < 1.0).any()
-    assert (footprint[:4] <= centre[:4]).all()
+    # more spheres read their footprint in "all" than in "arm" than at the centre: a minimum over more pixels
+    assert (footprint[:4] <= arm[:4]).all() and (arm[:4] <= centre[:4]).all()
     np.testing.assert_array_equal(footprint[4:], centre[4:])  # the shell share reads the centre pixel either way
+    np.testing.assert_array_equal(arm[4:], centre[4:])
+
+
+def test_min_pooled_depth_is_the_nearest_return_over_each_square():
+    """The separable pooling equals the brute-force minimum over each pixel's square, with no return as inf."""
+    from components.learn.path_channels import FOOTPRINT_HALF_WIDTHS, _min_pooled_depth
+
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.5, 2.0, (13, 17)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.3] = 0.0  # no return
+    pooled = _min_pooled_depth(torch.as_tensor(depth)).numpy()
+    far = np.where(depth > 0, depth, np.inf)
+    for level, k in enumerate(FOOTPRINT_HALF_WIDTHS[:5]):
+        for r in range(depth.shape[0]):
+            for c in range(depth.shape[1]):
+                expected = far[max(r - k, 0): r + k + 1, max(c - k, 0): c + k + 1].min()
+                assert pooled[level, r, c] == expected, (k, r, c)
+
+
+def test_an_unknown_footprint_mode_is_refused():
+    with pytest.raises(ValueError, match="footprint must be one of none, all, arm, got 'both'"):
+        PathChannelParams(footprint="both")
