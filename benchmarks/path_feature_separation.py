@@ -1,11 +1,11 @@
 """How much of the snap label do the path channels carry, before any training? Settings compared.
 
-    python benchmarks/path_feature_separation.py <run dir> [--role test] [--scenes N] [--samples 8 32] [--footprint none all arm]
+    python benchmarks/path_feature_separation.py <run dir> [--role test] [--scenes N] [--samples 8 32] [--footprint none all arm] [--clearance 0 1]
 
 For each scene of a finished run (its render's depth, the image the network sees, its IK solutions), the
 path channels (components/learn/path_channels.py) of every setting, and per proposal two hand-made scores
 with no training: the smallest gap over the path's 4 parts and the largest shell share. Their AUROC
-separates, among the IK-solved proposals,
+separates (with --clearance 1, the smallest 3D clearance as a third score), among the IK-solved proposals,
   - the path part: "path collision" against "reachable" (the proposals the meshes find gripper-free at the goal);
   - the gripper part: "gripper in collision" against "reachable" (the last part of the path ends at the goal);
   - "blocked by the scene": among the path part, those reachable with their own object alone (the run's
@@ -42,6 +42,8 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=None, help="the first N scenes of that role only")
     parser.add_argument("--samples", type=int, nargs="+", default=[8, 32])
     parser.add_argument("--footprint", nargs="+", default=["none", "all", "arm"])
+    parser.add_argument("--clearance", type=int, nargs="+", default=[0],
+                        help="1: score the 3D clearance channels (their smallest value) as well")
     args = parser.parse_args()
     import torch
 
@@ -52,9 +54,11 @@ def main() -> None:
 
     torch.set_num_threads(1)
     run = StoredRun(args.run_dir)
-    settings = [PathChannelParams(samples=s, footprint=f) for s in args.samples for f in args.footprint]
+    settings = [PathChannelParams(samples=s, footprint=f, clearance=bool(c)) for s in args.samples for f in args.footprint
+                for c in args.clearance]
     gap = {p: [] for p in settings}
     shell = {p: [] for p in settings}
+    clear = {p: [] for p in settings}
     seconds = {p: 0.0 for p in settings}
     reasons, references, robot = [], [], None
     reference_tasks = {t.row["scene"]: t for t in run.tasks("reference", role=args.role, limit=args.scenes)}
@@ -74,7 +78,9 @@ def main() -> None:
             seconds[p] += time.perf_counter() - started
             at = channels[:, rows, cols]  # [8, m]
             gap[p].append(np.where(ok, at[: p.segments].min(0), np.nan))
-            shell[p].append(np.where(ok, at[p.segments:].max(0), np.nan))
+            shell[p].append(np.where(ok, at[p.segments:2 * p.segments].max(0), np.nan))
+            if p.clearance:
+                clear[p].append(np.where(ok, at[2 * p.segments:].min(0), np.nan))
         reason = np.asarray(task.artifact["reason"])
         reasons.append(reason)
         ref = reference_tasks.get(task.row["scene"])
@@ -96,9 +102,13 @@ def main() -> None:
         def pair(part, positive):
             return f"{auroc(-g[part], positive[part]):.3f} / {auroc(s[part], positive[part]):.3f}"
 
-        print(f"| samples {p.samples}, footprint {p.footprint} | {pair(path_part, reason == 3)} | "
-              f"{pair(gripper_part, reason == 2)} | {pair(scene_part, reason == 3)} | "
+        print(f"| samples {p.samples}, footprint {p.footprint}{', clearance' if p.clearance else ''} | "
+              f"{pair(path_part, reason == 3)} | {pair(gripper_part, reason == 2)} | {pair(scene_part, reason == 3)} | "
               f"{1000.0 * seconds[p] / len(checks):.1f} |")
+        if p.clearance:  # the clearance channels' smallest value in the gap's place
+            g = np.concatenate(clear[p])
+            print(f"| the same, -clearance / shell | {pair(path_part, reason == 3)} | {pair(gripper_part, reason == 2)} | "
+                  f"{pair(scene_part, reason == 3)} | |")
 
 
 if __name__ == "__main__":

@@ -139,6 +139,20 @@ def training_settings(config: dict) -> str:
         default = _conf_value(f"model/{model.get('name')}.yaml", key) if "name" in model else None
         if key in model and default is not None and model[key] != default:
             parts.append(f"{label} {model[key]}")
+    # the path channels' own settings (pipeline.stages.PATH_CHANNEL_KEYS), where they differ from the default
+    # model's file (conf/model/fcn_pixel.yaml: its per-pixel twin reads the same) or, absent there, from
+    # PathChannelParams' defaults
+    from pipeline.stages import PATH_CHANNEL_KEYS
+
+    if model.get("path_channels"):
+        from components.learn.path_channels import PathChannelParams
+
+        for key, field in PATH_CHANNEL_KEYS.items():
+            in_file = _conf_value("model/fcn_pixel.yaml", key)
+            default = in_file if in_file is not None else getattr(PathChannelParams(), field)
+            value = model.get(key, getattr(PathChannelParams(), field))  # absent: a run made before the key
+            if value != default:
+                parts.append(f"path {field} {str(value).lower()}")
     return ", ".join(parts)
 
 

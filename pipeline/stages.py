@@ -429,30 +429,31 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
     return patience
 
 
-# `+model.path_samples=N` (configurations along each path, a multiple of 4) and `+model.path_footprint=arm` (none |
-# all | arm: which spheres' gap reads their image footprint): components/learn/path_channels.py; absent, the
-# defaults (8, none)
-PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint"}
+# `+model.path_samples=N` (configurations along each path, a multiple of 4), `+model.path_footprint=arm` (none |
+# all | arm: which spheres' gap reads their image footprint) and `model.path_clearance` (a third group of
+# channels: the spheres' 3D clearance from the visible surfaces; true in conf/model/fcn_pixel.yaml):
+# components/learn/path_channels.py; absent, PathChannelParams' defaults (8, none, false). Checked whatever
+# model.path_channels says, read only where it is true (the default model's file sets path_clearance, and
+# `model.path_channels=false` must still give the seed's channels).
+PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint", "path_clearance": "clearance"}
 
 
 def path_channel_params(model: dict):
     """The PathChannelParams of a model subtree with `model.path_channels`, or None without; bad settings raise
     naming the key."""
-    from components.learn.path_channels import PathChannelParams
-
-    set_keys = [k for k in PATH_CHANNEL_KEYS if k in model]
-    if not model.get("path_channels", False):
-        if set_keys:
-            raise ValueError(f"model.{set_keys[0]} needs model.path_channels=true")
-        return None
-    from components.learn.path_channels import FOOTPRINT_MODES
+    from components.learn.path_channels import FOOTPRINT_MODES, PathChannelParams
 
     samples, footprint = model.get("path_samples", 8), model.get("path_footprint", "none")
+    clearance = model.get("path_clearance", False)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4 or samples % 4:
         raise ValueError(f"model.path_samples must be a positive multiple of 4 (the path's 4 parts), got {samples!r}")
     if footprint not in FOOTPRINT_MODES:
         raise ValueError(f"model.path_footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {footprint!r}")
-    return PathChannelParams(samples=samples, footprint=footprint)
+    if not isinstance(clearance, bool):
+        raise ValueError(f"model.path_clearance must be true or false, got {clearance!r}")
+    if not model.get("path_channels", False):
+        return None
+    return PathChannelParams(samples=samples, footprint=footprint, clearance=clearance)
 
 
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):

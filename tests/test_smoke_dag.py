@@ -150,8 +150,8 @@ def test_ik_channels_alone_and_the_seeds_eight_channels(smoke):
 
 
 def test_the_default_model_reads_the_ik_and_path_channels(smoke):
-    """The default model (fcn_pixel) takes the IK channels and the path channels (8 more, from each scene's
-    depth, camera and robot): train and evaluate read the scene artifacts, the predictor given a test scene's
+    """The default model (fcn_pixel) takes the IK channels and the path channels (12 more, from each scene's
+    depth, camera and robot: gap, shell and 3D clearance per quarter of the path): train and evaluate read the scene artifacts, the predictor given a test scene's
     camera and robot reproduces evaluate's scores (and without them says what it needs), and the path
     channels without the IK channels fail before any task."""
     from components.learn.predictor import Proposals, ReachabilityPredictor
@@ -159,8 +159,8 @@ def test_the_default_model_reads_the_ik_and_path_channels(smoke):
 
     base, store, manifest = smoke
     train = cc.open_group(cc.artifacts(manifest, "train")[0]["path"])
-    assert train.attrs["model"]["in_channels"] == 8 + 7 + 1 + 8
-    assert train.attrs["path_channels"]["segments"] == 4
+    assert train.attrs["model"]["in_channels"] == 8 + 7 + 1 + 12
+    assert train.attrs["path_channels"]["segments"] == 4 and train.attrs["path_channels"]["clearance"] is True
     assert any(name.startswith("scene@train/") for name in train.attrs["inputs"])
     evaluate = cc.open_group(cc.artifacts(manifest, "evaluate")[0]["path"])
     assert any(name.startswith("scene@test/") for name in evaluate.attrs["inputs"])

@@ -20,7 +20,13 @@ the goal the hand's footprint covers the grasp target itself, which the hand is 
 of the path:
 the smallest gap over its samples and spheres (clipped to +-clip, divided by clip) and the largest share
 of the spheres in a shell at one of its samples;
-so 2 x `segments` channels at each solved proposal's pixel, 0 elsewhere and for unsolved goals. Only
+so 2 x `segments` channels at each solved proposal's pixel, 0 elsewhere and for unsolved goals. With
+`clearance`, a third group of `segments` channels: per quarter, the smallest 3D clearance of a sphere from the
+visible surfaces (the depth planner's occupancy, components/planning/depth.py: voxels of `clearance_voxel`
+on every surface and `clearance_thickness` behind it, their Euclidean distance transform) less its radius,
+clipped and scaled as the gap. The gap reads along the camera ray, so it misses a surface beside a sphere and
+cannot tell a sphere hidden behind an object from one inside it; the clearance is a distance in space, and
+space more than `clearance_thickness` behind a surface counts as free, as in the depth planner. Only
 the depth image, the camera, the robot and the IK solution go in: what the predictor has at deployment,
 no meshes and no planner. A blanked depth image gives every solved proposal gap 1, shell 0."""
 from __future__ import annotations
@@ -38,6 +44,9 @@ class PathChannelParams:
     clip: float = 0.2  # metres: gaps beyond +-clip are clipped
     shell_depth: float = 0.05  # metres behind a visible surface counted as its solid shell
     footprint: str = "none"  # none | all | arm: which spheres read the nearest surface over their image footprint
+    clearance: bool = False  # a third group: each quarter's smallest 3D clearance from the visible surfaces' voxels
+    clearance_voxel: float = 0.01  # metres
+    clearance_thickness: float = 0.03  # metres of occupied space behind each visible surface
 
     def __post_init__(self):
         if self.samples < 1 or self.segments < 1 or self.samples % self.segments:
@@ -45,12 +54,15 @@ class PathChannelParams:
                              f"({self.segments})")
         if self.clip <= 0 or self.shell_depth <= 0:
             raise ValueError(f"path channels: clip and shell_depth must be positive, got {self.clip}, {self.shell_depth}")
+        if self.clearance_voxel <= 0 or self.clearance_thickness < 0:
+            raise ValueError(f"path channels: clearance_voxel must be positive and clearance_thickness >= 0, got "
+                             f"{self.clearance_voxel}, {self.clearance_thickness}")
         if self.footprint not in FOOTPRINT_MODES:
             raise ValueError(f"path channels: footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {self.footprint!r}")
 
     @property
     def n_channels(self) -> int:
-        return 2 * self.segments
+        return (3 if self.clearance else 2) * self.segments
 
 
 FOOTPRINT_MODES = ("none", "all", "arm")
@@ -130,10 +142,32 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             wide = (torch.ones_like(robot.gripper_mask) if params.footprint == "all" else ~robot.gripper_mask)[None]
         # proposals in chunks: the [chunk K, S] tensors stay in cache (S is ~290 spheres for the Panda)
         chunk = max(1, PATH_CHUNK_CONFIGS // params.samples)
-        for lo in range(0, n, chunk):
+
+        def chunk_centers(lo: int):  # [c K, S, 3] world centres of the spheres along the chunk's paths
             goal = torch.as_tensor(q[solved[lo:lo + chunk]].astype(np.float64))[:, None]  # [c, 1, J]
             configs = (start + fractions[None, :, None] * (goal - start)).reshape(-1, q.shape[1])  # [c K, J]
-            centers = model.points_on_links(configs.to(device=model.device, dtype=dtype), robot.groups)  # [c K, S, 3]
+            return model.points_on_links(configs.to(device=model.device, dtype=dtype), robot.groups)
+
+        occupancy, kept = None, {}
+        if params.clearance:
+            from components.planning.depth import DepthOccupancy, DepthSnapParams
+
+            # the surfaces within clip of some sphere are all the clipped clearance can see: the grid spans the
+            # box of this image's path spheres grown by that much (a table's far end stays out of it)
+            lows, highs = [], []
+            for lo in range(0, n, chunk):
+                kept[lo] = chunk_centers(lo)
+                lows.append(kept[lo].reshape(-1, 3).amin(0))
+                highs.append(kept[lo].reshape(-1, 3).amax(0))
+            margin = float(radius.max()) + params.clip + params.clearance_voxel
+            crop = ((torch.stack(lows).amin(0) - margin).cpu().numpy(), (torch.stack(highs).amax(0) + margin).cpu().numpy())
+            occupancy = DepthOccupancy(depth, camera, DepthSnapParams(voxel=params.clearance_voxel,
+                                                                      thickness=params.clearance_thickness, pad=0.0),
+                                       device=model.device, dtype=dtype, crop=crop)
+            clearance_min = np.empty((n, params.segments), dtype=np.float32)
+        for lo in range(0, n, chunk):
+            centers = kept.pop(lo) if lo in kept else chunk_centers(lo)  # [c K, S, 3]
+            c = centers.shape[0] // params.samples
             cam = (centers - origin) @ rot  # camera frame: R^T (p - t), row vectors
             z = cam[..., 2]
             front = z > 1e-3
@@ -150,12 +184,16 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
                 nearest, nearest_seen = surface, seen
             gap = torch.where(nearest_seen, nearest - z - radius, torch.full_like(z, params.clip))
             shell = seen & (z + radius >= surface) & (z - radius <= surface + params.shell_depth)
-            c = len(goal)
             gap = gap.reshape(c, params.segments, per * gap.shape[-1])
             shell = shell.reshape(c, params.segments, per, shell.shape[-1])
             gap_min[lo:lo + c] = (gap.amin(dim=2).clamp(-params.clip, params.clip) / params.clip).cpu().numpy()
             shell_share[lo:lo + c] = shell.to(dtype).mean(dim=3).amax(dim=2).cpu().numpy()  # the worst sample's share
+            if occupancy is not None:
+                clear = (occupancy.clearance(centers) - radius).reshape(c, params.segments, -1)
+                clearance_min[lo:lo + c] = (clear.amin(dim=2).clamp(-params.clip, params.clip) / params.clip).cpu().numpy()
     rows, cols = uv[solved, 1], uv[solved, 0]
     out[: params.segments, rows, cols] = gap_min.T
-    out[params.segments:, rows, cols] = shell_share.T
+    out[params.segments:2 * params.segments, rows, cols] = shell_share.T
+    if params.clearance:
+        out[2 * params.segments:, rows, cols] = clearance_min.T
     return out

@@ -60,12 +60,17 @@ def back_project(depth: np.ndarray, camera) -> np.ndarray:
 class DepthOccupancy:
     """Voxel occupancy from one depth image and its distance transform, as a torch lookup."""
 
-    def __init__(self, depth: np.ndarray, camera, params: DepthSnapParams, device="cpu", dtype=torch.float32):
+    def __init__(self, depth: np.ndarray, camera, params: DepthSnapParams, device="cpu", dtype=torch.float32,
+                 crop: tuple[np.ndarray, np.ndarray] | None = None):
+        """crop: a world box (lo [3], hi [3]); the surfaces outside it are left out (the grid then spans only
+        what lies inside), for callers whose queries all lie in that box less a margin they chose."""
         from scipy.ndimage import distance_transform_edt
 
         self.params = params
         depth = np.asarray(depth, dtype=np.float64)
         points = back_project(depth, camera)
+        if crop is not None:
+            points = points[((points >= np.asarray(crop[0])) & (points <= np.asarray(crop[1]))).all(axis=1)]
         voxel = params.voxel
         if len(points) == 0:
             self.occupied = np.zeros((1, 1, 1), dtype=bool)

@@ -7,3 +7,4 @@ defaults:
   - override /model: pixel_mlp
 model:
   path_channels: true
+  path_clearance: true  # as the default model reads them (conf/model/fcn_pixel.yaml)

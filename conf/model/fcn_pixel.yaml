@@ -14,3 +14,7 @@ proposal_pixels: true  # the pixel path and head over proposal pixels only (thei
 # the seed's 8 channels.
 ik_channels: true
 path_channels: true  # needs ik_channels (the path ends in each goal's IK solution)
+# Beside the path channels' gap along the camera ray and shell share, each quarter's smallest 3D clearance of
+# the robot's spheres from the visible surfaces (4 more channels; the default since session 17,
+# docs/experiments.md). false: the 8 path channels of sessions 14-16. Read only with path_channels.
+path_clearance: true

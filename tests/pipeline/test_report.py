@@ -185,6 +185,18 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 16, "pixel_hidden": 64}}) == ""
     assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 64, "pixel_hidden": 64}}) == \
         "context channels 64"
+    # the path channels' settings, where the model reads them, against the default model's yaml (fcn_pixel:
+    # path_clearance true) or else PathChannelParams' defaults; the per-pixel twin (pixel_mlp) alike
+    path = {"name": "fcn_pixel", "ik_channels": True, "path_channels": True}
+    assert training_settings({"model": {**path, "path_samples": 8, "path_footprint": "none", "path_clearance": True}}) == ""
+    assert training_settings({"model": {**path, "name": "pixel_mlp", "path_clearance": True}}) == ""
+    assert training_settings({"model": {**path, "path_samples": 32, "path_clearance": False}}) == \
+        "path samples 32, path clearance false"
+    assert training_settings({"model": {**path, "path_footprint": "arm", "path_clearance": True}}) == \
+        "path footprint arm"
+    # a run made before the key (sessions 14-16) read no clearance
+    assert training_settings({"model": path}) == "path clearance false"
+    assert training_settings({"model": {**path, "path_channels": False, "path_samples": 32}}) == ""
     default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
     alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
     wide_blind = {**_variant_row("blind", 0.87, 0.8), "training": "", "width": 0.5}

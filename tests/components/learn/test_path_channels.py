@@ -16,13 +16,19 @@ def robot():
     return DepthRobot(RobotModel(RobotSpec.from_config(panda_config())))
 
 
-def test_a_surface_across_the_middle_of_the_path_shows_in_its_middle_quarters(robot):
+def hand_sweep(robot):
+    """A goal whose straight path sweeps the hand ~0.5 m, and a camera looking at the hand's mid-path:
+    (q_start [7], q_goal [7] float32, the hand's mid-path position [3], the camera)."""
     model = robot.model
     q_start = model.q_start.numpy()
-    q_goal = (q_start + np.array([1.6, 0.3, 0.0, 0.3, 0.0, -0.2, 0.0])).astype(np.float32)  # the hand sweeps ~0.5 m
+    q_goal = (q_start + np.array([1.6, 0.3, 0.0, 0.3, 0.0, -0.2, 0.0])).astype(np.float32)
     middle = q_start + 0.5 * (q_goal - q_start)
     hand_mid = model.fk_links(torch.as_tensor(middle[None], dtype=torch.float32))["panda_link7"][0, :3, 3].double().numpy()
-    camera = camera_looking_at(hand_mid)
+    return q_start, q_goal, hand_mid, camera_looking_at(hand_mid)
+
+
+def test_a_surface_across_the_middle_of_the_path_shows_in_its_middle_quarters(robot):
+    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
     uv = np.array([[5, 5], [10, 20]])
     q = np.stack([q_goal, np.full(7, np.nan, np.float32)])
     ok = np.array([True, False])
@@ -54,12 +60,7 @@ def test_the_footprint_gap_sees_a_thin_object_beside_the_spheres_centres(robot):
     """A small disc beside the hand's path: in some quarter no sphere centre projects onto it, so the centre-pixel
     gap finds that quarter clear; the footprint gap (the nearest surface over each sphere's image disc) sees it.
     The footprint gap is never above the centre one (a minimum over more pixels)."""
-    model = robot.model
-    q_start = model.q_start.numpy()
-    q_goal = (q_start + np.array([1.6, 0.3, 0.0, 0.3, 0.0, -0.2, 0.0])).astype(np.float32)
-    middle = q_start + 0.5 * (q_goal - q_start)
-    hand_mid = model.fk_links(torch.as_tensor(middle[None], dtype=torch.float32))["panda_link7"][0, :3, 3].double().numpy()
-    camera = camera_looking_at(hand_mid)
+    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
     uv, q, ok = np.array([[5, 5]]), q_goal[None], np.array([True])
     depth = wall_depth(camera, hand_mid + np.array([0.0, 0.1, 0.0]), radius=0.012)
     centre = path_channels(depth, camera, robot, q_start, uv, q, ok)[:, 5, 5]
@@ -93,3 +94,24 @@ def test_min_pooled_depth_is_the_nearest_return_over_each_square():
 def test_an_unknown_footprint_mode_is_refused():
     with pytest.raises(ValueError, match="footprint must be one of none, all, arm, got 'both'"):
         PathChannelParams(footprint="both")
+
+
+def test_the_clearance_sees_a_surface_in_space_not_along_the_ray(robot):
+    """A disc 0.15 m in front of the hand's mid-path (towards the camera) hides the hand: along the ray the gap
+    says "behind a surface", but the space 0.15 m behind it is free, and the 3D clearance says so. A disc
+    through the hand's mid-path gives a negative clearance there; no return at all gives 1 everywhere."""
+    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
+    uv, q, ok = np.array([[5, 5]]), q_goal[None], np.array([True])
+    params = PathChannelParams(clearance=True)
+    towards_camera = camera.world_from_camera[:3, 3] - hand_mid
+    front = wall_depth(camera, hand_mid + 0.15 * towards_camera / np.linalg.norm(towards_camera), radius=0.05)
+    hidden = path_channels(front, camera, robot, q_start, uv, q, ok, params)
+    through = path_channels(wall_depth(camera, hand_mid), camera, robot, q_start, uv, q, ok, params)
+    empty = path_channels(np.zeros((48, 64), np.float32), camera, robot, q_start, uv, q, ok, params)
+    assert hidden.shape == (12, 48, 64) and params.n_channels == 12
+    # the first 8 channels are those without the clearance, bit for bit
+    np.testing.assert_array_equal(hidden[:8], path_channels(front, camera, robot, q_start, uv, q, ok))
+    gap, clearance = hidden[:4, 5, 5], hidden[8:, 5, 5]
+    assert gap[1] < 0 < clearance[1]
+    assert through[9, 5, 5] < 0  # t = 3/8, 1/2: the hand inside the disc's voxels
+    np.testing.assert_array_equal(empty[8:, 5, 5], 1.0)
