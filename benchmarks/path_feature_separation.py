@@ -76,7 +76,7 @@ def main() -> None:
             started = time.perf_counter()
             channels = path_channels(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"], uv, q, ok, p)
             seconds[p] += time.perf_counter() - started
-            at = channels[:, rows, cols]  # [8, m]
+            at = channels[:, rows, cols]  # [n_channels, m]
             gap[p].append(np.where(ok, at[: p.segments].min(0), np.nan))
             shell[p].append(np.where(ok, at[p.segments:2 * p.segments].max(0), np.nan))
             if p.clearance:

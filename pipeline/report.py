@@ -147,10 +147,11 @@ def training_settings(config: dict) -> str:
     if model.get("path_channels"):
         from components.learn.path_channels import PathChannelParams
 
+        params_defaults = PathChannelParams()
         for key, field in PATH_CHANNEL_KEYS.items():
             in_file = _conf_value("model/fcn_pixel.yaml", key)
-            default = in_file if in_file is not None else getattr(PathChannelParams(), field)
-            value = model.get(key, getattr(PathChannelParams(), field))  # absent: a run made before the key
+            default = in_file if in_file is not None else getattr(params_defaults, field)
+            value = model.get(key, getattr(params_defaults, field))  # absent: a run made before the key
             if value != default:
                 parts.append(f"path {field} {str(value).lower()}")
     return ", ".join(parts)

@@ -443,8 +443,8 @@ def path_channel_params(model: dict):
     naming the key."""
     from components.learn.path_channels import FOOTPRINT_MODES, PathChannelParams
 
-    samples, footprint = model.get("path_samples", 8), model.get("path_footprint", "none")
-    clearance = model.get("path_clearance", False)
+    defaults = PathChannelParams()
+    samples, footprint, clearance = (model.get(key, getattr(defaults, field)) for key, field in PATH_CHANNEL_KEYS.items())
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4 or samples % 4:
         raise ValueError(f"model.path_samples must be a positive multiple of 4 (the path's 4 parts), got {samples!r}")
     if footprint not in FOOTPRINT_MODES:

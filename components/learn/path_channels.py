@@ -104,7 +104,7 @@ def _nearest_surface_over_footprint(pooled, u, v, z, radius, inside, camera):
 
 def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
                   params: PathChannelParams | None = None) -> np.ndarray:
-    """[2 * segments, H, W] float32 (see the module doc). depth [H, W] metres (0 = no return); camera: its
+    """[params.n_channels, H, W] float32 (see the module doc). depth [H, W] metres (0 = no return); camera: its
     intrinsics and world_from_camera; robot: a components.planning.depth.DepthRobot (spheres and model);
     q_start [J]; uv [m, 2] int (column, row) inside the image; q [m, J] rad; ok [m] bool."""
     params = params or PathChannelParams()
@@ -128,6 +128,10 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
     n, per = len(solved), params.samples // params.segments
     gap_min = np.empty((n, params.segments), dtype=np.float32)
     shell_share = np.empty((n, params.segments), dtype=np.float32)
+
+    def clipped_min(values):  # [c, segments, ...] -> [c, segments]: each part's smallest, clipped to +-clip, / clip
+        return (values.amin(dim=2).clamp(-params.clip, params.clip) / params.clip).cpu().numpy()
+
     with torch.no_grad():
         fractions = torch.arange(1, params.samples + 1, dtype=torch.float64) / params.samples  # [K]
         start = torch.as_tensor(np.asarray(q_start, dtype=np.float64).reshape(1, 1, -1))
@@ -186,11 +190,11 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             shell = seen & (z + radius >= surface) & (z - radius <= surface + params.shell_depth)
             gap = gap.reshape(c, params.segments, per * gap.shape[-1])
             shell = shell.reshape(c, params.segments, per, shell.shape[-1])
-            gap_min[lo:lo + c] = (gap.amin(dim=2).clamp(-params.clip, params.clip) / params.clip).cpu().numpy()
+            gap_min[lo:lo + c] = clipped_min(gap)
             shell_share[lo:lo + c] = shell.to(dtype).mean(dim=3).amax(dim=2).cpu().numpy()  # the worst sample's share
             if occupancy is not None:
                 clear = (occupancy.clearance(centers) - radius).reshape(c, params.segments, -1)
-                clearance_min[lo:lo + c] = (clear.amin(dim=2).clamp(-params.clip, params.clip) / params.clip).cpu().numpy()
+                clearance_min[lo:lo + c] = clipped_min(clear)
     rows, cols = uv[solved, 1], uv[solved, 0]
     out[: params.segments, rows, cols] = gap_min.T
     out[params.segments:2 * params.segments, rows, cols] = shell_share.T
