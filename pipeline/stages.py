@@ -395,6 +395,44 @@ def encode_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                        {"n_proposals": int(encoded.mask.sum()), "n_reachable": int(encoded.y.sum())})
 
 
+def _path_key_params(params: dict) -> dict:
+    """path's params: the resolved path-channel settings and whether the depth is blanked, nothing else of the
+    model (its width or architecture, a replicate, the per-pixel twin share one scene's path channels)."""
+    from dataclasses import asdict
+
+    model = params["model"]
+    return {"model": {"path_channels": asdict(path_channel_params(model)),
+                      "blank_depth": bool(model.get("blank_depth", False))}}
+
+
+@register("path", "1", reads=("model",), inputs=("scene", "grasps", "ik", "render"),
+          imports=("components.learn.path_channels", "components.planning.depth"),
+          key_params=_path_key_params, runs_when=lambda p: _reads_path(p),  # (defined below)
+          dims={"channels": ("channel", *PIXELS)})
+def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
+    """The path channels of one scene (components/learn/path_channels.py): the straight path to each solved
+    proposal's IK goal against the depth image as the model sees it (encode's depth channel: the rendered
+    depth, zeros for the depth-blanked baseline). Per scene, so that the scenes' channels are computed in
+    parallel, once, and shared by train, evaluate and every model that reads them with the same settings."""
+    from components.learn.path_channels import PathChannelParams, path_channels
+    from components.planning.depth import DepthRobot
+
+    model = params["model"]
+    path_params = PathChannelParams(**model["path_channels"])
+    scene, grasps, ik = inputs["scene"], inputs["grasps"], inputs["ik"]
+    # encode's depth channel is the rendered depth as float32; the depth-blanked baseline sees zeros
+    depth = np.asarray(inputs["render"]["depth"], dtype=np.float32)
+    if model["blank_depth"]:
+        depth = np.zeros_like(depth)
+    robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
+        canonical_json(scene.attrs["robot"]), lambda: DepthRobot(robot_model(scene)))
+    started = time.perf_counter()
+    channels = path_channels(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
+                             grasps["uv"], ik["q"], ik["ok"], path_params)
+    return StageOutput({"channels": np.asarray(channels, dtype=np.float32)},
+                       {"n_channels": int(path_params.n_channels), "path_seconds": time.perf_counter() - started})
+
+
 # ---------------------------------------------------------------- aggregate stages
 
 
@@ -495,22 +533,20 @@ def _reads_ik(params: dict) -> bool:
 
 
 def _reads_path(params: dict) -> bool:
-    """optional_inputs predicate: does the model take the path channels (`model.path_channels`, on in the default
-    model), which read each scene's camera and robot (the scene artifact)?"""
+    """runs_when / optional_inputs predicate: does the model take the path channels (`model.path_channels`, on in
+    the default model), the path stage's per-scene artifacts?"""
     return bool((params.get("model") or {}).get("path_channels", False))
 
 
 def _model_inputs(inputs: dict, role: str, params: dict, blank_depth: bool, path_params=None):
     """(x [N, C, H, W] float32, y [N, H, W], mask [N, H, W]) of the role's scenes (encode@role names sorted):
     the 8 encoded channels (depth zeroed for the depth-blanked baseline), then the IK channels where the
-    model reads them (`model.ik_channels`: encode.ik_channels), then the path channels (`path_params`, a
-    PathChannelParams, or None: components/learn/path_channels.py, from the depth channel as the model sees
-    it, the scene's camera and robot and its IK solutions). One array at its final size, filled scene by
+    model reads them (`model.ik_channels`: encode.ik_channels), then the path channels where `path_params` (a
+    PathChannelParams, or None) says the model reads them: the path stage's artifacts, made with the same
+    settings from the depth channel as the model sees it. One array at its final size, filled scene by
     scene: the default model's 24 channels of 2,400 scenes at 160x120 are 4.4 GB, and copies to append
     channels would hold two such arrays at once."""
     from components.learn.encode import blank_depth_channel, ik_channels
-    from components.learn.path_channels import path_channels
-    from components.planning.depth import DepthRobot
 
     positions = sorted(n.split("/", 1)[1] for n in inputs if n.startswith(f"encode@{role}/"))
     first = inputs[f"encode@{role}/{positions[0]}"]
@@ -530,12 +566,8 @@ def _model_inputs(inputs: dict, role: str, params: dict, blank_depth: bool, path
             continue
         uv, ik = inputs[f"grasps@{role}/{position}"]["uv"], inputs[f"ik@{role}/{position}"]
         x[i, c_encoded:c_encoded + c_ik] = ik_channels((h, w), uv, ik["q"], ik["ok"])
-        if path_params is not None:
-            scene = inputs[f"scene@{role}/{position}"]
-            robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
-                canonical_json(scene.attrs["robot"]), lambda: DepthRobot(robot_model(scene)))
-            x[i, c_encoded + c_ik:] = path_channels(x[i, 0], scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
-                                                    uv, ik["q"], ik["ok"], path_params)
+        if path_params is not None:  # the path stage's, computed per scene from the same depth channel
+            x[i, c_encoded + c_ik:] = inputs[f"path@{role}/{position}"]["channels"]
     return x, y, mask
 
 
@@ -562,10 +594,10 @@ def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
     return out
 
 
-@register("train", "4", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
+@register("train", "5", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
           optional_inputs={"grasps@train": lambda p: _reads_reasons(p) or _reads_ik(p), "plan_check@train": _reads_reasons,
                            "ik@train": _reads_ik, "grasps@val": _reads_ik, "ik@val": _reads_ik,
-                           "scene@train": _reads_path, "scene@val": _reads_path},
+                           "path@train": _reads_path, "path@val": _reads_path},
           per_item=False, resumable=True,
           dims={"checkpoint": ("byte",), "history/*": ("epoch",)})
 def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
@@ -644,10 +676,10 @@ def _evaluate_params(params: dict) -> dict:
     return {"evaluate": params["evaluate"], **({"model": model} if model else {})}
 
 
-@register("evaluate", "5", reads=("evaluate", "model"),
+@register("evaluate", "6", reads=("evaluate", "model"),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
           optional_inputs={"ik@test": _reads_ik, "ik@val": _reads_ik, "grasps@val": _reads_ik,
-                           "scene@test": _reads_path, "scene@val": _reads_path},
+                           "path@test": _reads_path, "path@val": _reads_path},
           key_params=_evaluate_params, per_item=False,
           dims={"p": ("scene", *PIXELS), "proposals/*": PROPOSAL})
 def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:

@@ -32,7 +32,10 @@ def manifest_schema_errors(path: Path) -> list[str]:
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """Every manifest.json that the tests' runs wrote validates against the documented schema."""
+    """Every manifest.json that the tests' runs wrote validates against the documented schema. Under pytest-xdist
+    the controller checks them all (its base temp holds each worker's), the workers none."""
+    if hasattr(session.config, "workerinput"):
+        return
     factory = getattr(session.config, "_tmp_path_factory", None)
     if factory is None:
         return

@@ -12,7 +12,7 @@ import pytest
 from tests import contract_checks as cc
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "train", "evaluate"}
+STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "path", "train", "evaluate"}
 
 
 def run_pipeline(run_dir: Path, store: Path, *overrides: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -75,8 +75,9 @@ def test_until_runs_a_stage_and_what_it_reads_only(smoke):
     run_pipeline(base / "until", store, "until=[encode,reference]")
     cut = cc.load_manifest(base / "until")
     assert cut["metrics"] is None
-    assert {t["stage"] for t in cut["tasks"]} == STAGES - {"train", "evaluate"}
-    kept = [t["key"] for t in first["tasks"] if t["stage"] not in ("train", "evaluate")]
+    # the path channels are the default model's input, not labels: encode and reference do not read them
+    assert {t["stage"] for t in cut["tasks"]} == STAGES - {"path", "train", "evaluate"}
+    kept = [t["key"] for t in first["tasks"] if t["stage"] not in ("path", "train", "evaluate")]
     assert [t["key"] for t in cut["tasks"]] == kept and all(t["status"] == "cached" for t in cut["tasks"])
 
 
@@ -151,8 +152,9 @@ def test_ik_channels_alone_and_the_seeds_eight_channels(smoke):
 
 def test_the_default_model_reads_the_ik_and_path_channels(smoke):
     """The default model (fcn_pixel) takes the IK channels and the path channels (12 more, from each scene's
-    depth, camera and robot: gap, shell and 3D clearance per quarter of the path): train and evaluate read the scene artifacts, the predictor given a test scene's
-    camera and robot reproduces evaluate's scores (and without them says what it needs), and the path
+    depth, camera and robot: gap, shell and 3D clearance per quarter of the path) from the path stage's per-scene
+    artifacts, the predictor (which computes them itself) given a test scene's camera and robot reproduces
+    evaluate's scores (and without them says what it needs), and the path
     channels without the IK channels fail before any task."""
     from components.learn.predictor import Proposals, ReachabilityPredictor
     from components.world.camera import Camera
@@ -161,9 +163,16 @@ def test_the_default_model_reads_the_ik_and_path_channels(smoke):
     train = cc.open_group(cc.artifacts(manifest, "train")[0]["path"])
     assert train.attrs["model"]["in_channels"] == 8 + 7 + 1 + 12
     assert train.attrs["path_channels"]["segments"] == 4 and train.attrs["path_channels"]["clearance"] is True
-    assert any(name.startswith("scene@train/") for name in train.attrs["inputs"])
+    # the path stage's per-scene channels: train reads the train and val scenes', evaluate the test and val ones
+    assert sum(name.startswith("path@train/") for name in train.attrs["inputs"]) == 6
+    assert not any(name.startswith("scene@") for name in train.attrs["inputs"])
     evaluate = cc.open_group(cc.artifacts(manifest, "evaluate")[0]["path"])
-    assert any(name.startswith("scene@test/") for name in evaluate.attrs["inputs"])
+    assert {name.split("/")[0] for name in evaluate.attrs["inputs"] if name.startswith("path@")} == {"path@test", "path@val"}
+    paths = cc.by_scene(manifest, "path")
+    assert len(paths) == 6 + 1 + 3
+    channels = np.asarray(paths[("test", 0)]["channels"])
+    mask = np.asarray(cc.by_scene(manifest, "encode")[("test", 0)]["mask"], bool)
+    assert channels.shape == (12, *mask.shape) and not channels[:, ~mask].any() and channels[:, mask].any()
     grasps, ik, render, scene = (cc.by_scene(manifest, stage)[("test", 0)] for stage in ("grasps", "ik", "render", "scene"))
     proposals = Proposals(np.asarray(grasps["uv"]), np.asarray(grasps["theta"]), np.asarray(grasps["sigma"]),
                           np.asarray(grasps["normal"]), np.asarray(ik["q"]), np.asarray(ik["ok"], bool))

@@ -10,14 +10,11 @@ from collections.abc import Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.loggers import CSVLogger
 from torch import nn
 
 from components.learn.fcn import build_model  # noqa: F401  (re-exported for the predictor)
-from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
 from components.learn.params import BEST_METRICS, REASON_CLASSES, TrainParams  # noqa: F401  (BEST_METRICS: re-exported)
 
 DEVICES = ("cpu", "cuda")
@@ -196,6 +193,12 @@ def train_fcn(x: np.ndarray, y: np.ndarray, mask: np.ndarray, params: TrainParam
     pixel's label reason (0 reachable, 1 no IK, 2 gripper, 3 path; any value off the proposals), the target
     of the auxiliary reason head.
     """
+    # Lightning (about 5 s to import) only here: evaluate and the predictor load weights and predict without it
+    import lightning as L
+    from lightning.pytorch.loggers import CSVLogger
+
+    from components.learn.module import ReachabilityModule, SceneDataModule, check_scene_arrays
+
     if not isinstance(params, TrainParams):
         raise TypeError(f"params must be a TrainParams, got {type(params).__name__}")
     device = check_device(device)

@@ -79,6 +79,8 @@ def build_tasks(registry: Registry, config: dict, items: list[Item], aggregate_l
         for stage in per_item:  # a topological order (registration order unless optional inputs say otherwise)
             if stage.groups is not None and item.group not in stage.groups:
                 continue
+            if stage.runs_when is not None and not stage.runs_when({path: select(item_config, path) for path in stage.reads}):
+                continue
             params = stage_params(stage, item_config)
             if not stage.inputs:  # a root stage: the item's identity is part of its params
                 params = {**params, **item.identity}

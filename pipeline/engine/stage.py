@@ -65,6 +65,9 @@ class Stage:
     # params -> the params that change the output (the key and the stage function see these): for a stage
     # whose reads depend on a choice inside them (a planner that does not use the collision checker)
     key_params: Callable[[dict], dict] | None = None
+    # per-item stages: a predicate on the params read (before key_params) saying whether the stage runs at all
+    # for this config (None: always), e.g. a model's own per-scene input that other models do not read
+    runs_when: Callable[[dict], bool] | None = None
 
     def dimension_names(self, arrays) -> dict[str, tuple[str, ...]]:
         """The declared dimension names of each array whose rank they fit."""
@@ -128,7 +131,8 @@ class Registry:
     def register(self, name: str, version: str, reads: tuple[str, ...], inputs: tuple[str, ...] = (),
                  per_item: bool = True, optional_inputs: dict[str, Callable[[dict], bool]] | None = None,
                  imports: tuple[str, ...] = (), groups: tuple[str, ...] | None = None, resumable: bool = False,
-                 dims: dict[str, tuple[str, ...]] | None = None, key_params: Callable[[dict], dict] | None = None):
+                 dims: dict[str, tuple[str, ...]] | None = None, key_params: Callable[[dict], dict] | None = None,
+                 runs_when: Callable[[dict], bool] | None = None):
         """Decorator: declare `fn(params, inputs, context) -> StageOutput` as a stage.
 
         Per-item stages name other per-item stages as inputs (of the same item). Aggregate stages
@@ -142,18 +146,20 @@ class Registry:
         a killed run and goes once its artifact is written. `dims`: {array path pattern (fnmatch): dimension
         names}, stored with the arrays so that xarray opens the artifact (arrays matching no pattern get
         generic names). `key_params`: cuts the params read to those that change the output, so that a
-        setting the stage does not use for this choice leaves its key alone."""
+        setting the stage does not use for this choice leaves its key alone. `runs_when` (per-item stages): a
+        predicate on the params read, before key_params; where it is false the stage has no task for the item
+        (and a stage that reads it must read it through an optional input with the same predicate)."""
 
         def wrap(fn):
             if name in self._stages:
                 raise ValueError(f"stage {name!r} registered twice")
-            if groups is not None and not per_item:
-                raise ValueError(f"stage {name!r}: groups are for per-item stages")
+            if (groups is not None or runs_when is not None) and not per_item:
+                raise ValueError(f"stage {name!r}: groups and runs_when are for per-item stages")
             self._stages[name] = Stage(name, version, tuple(reads), tuple(inputs), fn, per_item,
                                        tuple((optional_inputs or {}).items()), tuple(imports),
                                        None if groups is None else tuple(groups), bool(resumable),
                                        tuple((pattern, tuple(names)) for pattern, names in (dims or {}).items()),
-                                       key_params)
+                                       key_params, runs_when)
             return fn
 
         return wrap

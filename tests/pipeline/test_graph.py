@@ -5,7 +5,7 @@ import pipeline.stages  # noqa: F401
 from pipeline.layout import build_tasks
 from tests.conftest import compose_config
 
-STAGES = ["scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "train", "evaluate"]
+STAGES = ["scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "path", "train", "evaluate"]
 
 
 def _keys(overrides):
@@ -14,7 +14,8 @@ def _keys(overrides):
 
 
 def _changed(a, b):
-    return sorted({k[0] for k in a if a[k] != b[k]})
+    """The stages with a task whose key differs, or that has a task in one graph only."""
+    return sorted({k[0] for k in a.keys() | b.keys() if a.get(k) != b.get(k)})
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +27,7 @@ def test_graph_has_every_stage_per_scene_plus_aggregates(base):
     tasks = build_tasks(compose_config(["+experiment=smoke"]))
     counts = {s: sum(1 for t in tasks if t.stage == s) for s in STAGES}
     # train, val, test scenes; reference labels for the val and test scenes only
-    assert counts == {**{s: 6 + 1 + 3 for s in STAGES[:8] if s != "reference"}, "reference": 1 + 3, "train": 1,
+    assert counts == {**{s: 6 + 1 + 3 for s in STAGES[:9] if s != "reference"}, "reference": 1 + 3, "train": 1,
                       "evaluate": 1}
     roles = [t.labels["role"] for t in tasks if t.stage == "scene"]
     assert roles == ["train"] * 6 + ["val"] * 1 + ["test"] * 3
@@ -45,7 +46,7 @@ def test_max_epochs_touches_train_and_evaluate_only(base):
 
 def test_max_proposals_spares_scene_and_render(base):
     assert _changed(base, _keys(["grasps.max_proposals=50"])) == sorted(
-        ["grasps", "ik", "prune", "plan_check", "reference", "encode", "train", "evaluate"])
+        ["grasps", "ik", "prune", "plan_check", "reference", "encode", "path", "train", "evaluate"])
 
 
 def test_planner_step_touches_labels_and_after(base):
@@ -76,13 +77,38 @@ def test_a_setting_a_stage_does_not_use_leaves_its_key():
 
 
 def test_baselines_touch_train_and_evaluate_only(base):
-    assert _changed(base, _keys(["baseline=context_free"])) == ["evaluate", "train"]
-    assert _changed(base, _keys(["baseline=blind"])) == ["evaluate", "train"]
-    assert _changed(base, _keys(["model=vgg16_fcn"])) == ["evaluate", "train"]
+    # the context-free baseline reads no path channels (no path tasks); its twin with them shares the default's
+    assert _changed(base, _keys(["baseline=context_free"])) == ["evaluate", "path", "train"]
+    assert _changed(base, _keys(["baseline=context_free_path"])) == ["evaluate", "train"]
+    # the depth-blanked baseline's path channels see the blanked depth; the seed's model reads none
+    assert _changed(base, _keys(["baseline=blind"])) == ["evaluate", "path", "train"]
+    assert _changed(base, _keys(["model=vgg16_fcn"])) == ["evaluate", "path", "train"]
+
+
+def test_path_channels_are_per_scene_and_shared_by_models_that_read_them_alike(base):
+    def path_keys(*overrides):
+        return {k: v for k, v in _keys(list(overrides)).items() if k[0] == "path"}
+
+    default = path_keys()
+    assert len(default) == 6 + 1 + 3
+    # the per-pixel twin, another width, a replicate: the same path channels, only training differs
+    for overrides in (["baseline=context_free_path"], ["model.width=0.125"], ["+train.replicate=1"]):
+        assert path_keys(*overrides) == default, overrides
+    # their own settings, and the labels' planner (which they do not read) does not
+    assert path_keys("model.path_clearance=false") != default
+    assert not set(path_keys("+model.path_samples=16").values()) & set(default.values())
+    assert path_keys("planner.max_joint_step=0.1") == default
+    # models without path channels have no path tasks, and train reads no path artifact
+    assert path_keys("model=vgg16_fcn") == {} and path_keys("model.path_channels=false") == {}
+    tasks = build_tasks(compose_config(["+experiment=smoke"]))
+    train = next(t for t in tasks if t.stage == "train")
+    assert sum(1 for name in train.inputs if name.startswith("path@")) == 6 + 1
+    evaluate = next(t for t in tasks if t.stage == "evaluate")
+    assert sum(1 for name in evaluate.inputs if name.startswith("path@")) == 3 + 1
 
 
 def test_render_backend_touches_render_and_after(base):
-    assert _changed(base, _keys(["render=raycast"])) == ["encode", "evaluate", "render", "train"]
+    assert _changed(base, _keys(["render=raycast"])) == ["encode", "evaluate", "path", "render", "train"]
 
 
 def test_evaluate_threshold_touches_evaluate_only(base):
@@ -157,10 +183,10 @@ def test_the_reason_loss_gives_train_the_label_reasons_and_touches_train_and_eva
     read = {name.split("/")[0] for name in train.inputs}
     assert _changed(base, _keys(["+train.reason_weight=0.1"])) == ["evaluate", "train"]
     (default,) = [t for t in build_tasks(compose_config(["+experiment=smoke"])) if t.stage == "train"]
-    # the default model reads the IK solutions and the scenes (its IK and path channels), not the reasons
+    # the default model reads the IK solutions and the path stage's channels, not the reasons
     default_read = {name.split("/")[0] for name in default.inputs}
     assert default_read == {"encode@train", "encode@val", "grasps@train", "grasps@val", "ik@train", "ik@val",
-                            "scene@train", "scene@val"}
+                            "path@train", "path@val"}
     assert read == default_read | {"plan_check@train"}
     seed_inputs = ["model.ik_channels=false", "model.path_channels=false"]
     (seed,) = [t for t in build_tasks(compose_config(["+experiment=smoke", *seed_inputs, "+train.reason_weight=0.1"]))

@@ -10,7 +10,7 @@ from tests.conftest import CONF
 from tests.test_smoke_dag import run_pipeline
 
 SMALL = ("scene.n_train=3", "scene.n_test=2")
-DOWNSTREAM = {"render", "encode", "train", "evaluate"}
+DOWNSTREAM = {"render", "encode", "path", "train", "evaluate"}  # path: the default model's path channels
 
 
 @pytest.fixture(scope="module")

@@ -58,7 +58,8 @@ def runs(tmp_path_factory):
     out = {}
     for planner in PLANNERS:
         cmd = [sys.executable, "-m", "pipeline", "+experiment=smoke", f"hydra.run.dir={base / planner}",
-               f"store.root={store}", "progress=false", f"planner={planner}", *SMALL]
+               f"store.root={store}", "progress=false", f"planner={planner}", *SMALL,
+               "until=[encode,reference]"]  # the labels and what reads them per scene: no training needed here
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
         assert proc.returncode == 0, f"{planner}:\n{proc.stdout}\n{proc.stderr}"
         out[planner] = cc.load_manifest(base / planner)
@@ -86,7 +87,7 @@ def test_every_planner_labels_the_smoke_dag(runs):
                 assert "prune" in attrs["inputs"] and "render" not in attrs["inputs"]
         computed = {t["stage"] for t in manifest["tasks"] if t["status"] == "computed"}
         if planner != "snap":  # upstream artifacts are shared: only the labels and what follows recompute
-            assert computed <= {"plan_check", "reference", "encode", "train", "evaluate"}
+            assert computed <= {"plan_check", "reference", "encode"}
     for (planner, where), reason in labels.items():
         snap = labels[("snap", where)]
         assert ((reason == 1) <= (snap == 1)).all()  # more IK candidates: never fewer solutions
