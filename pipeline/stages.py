@@ -421,7 +421,7 @@ def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     path_params = PathChannelParams(**model["path_channels"])
     scene, grasps, ik = inputs["scene"], inputs["grasps"], inputs["ik"]
     # encode's depth channel is the rendered depth as float32; the depth-blanked baseline sees zeros
-    depth = np.asarray(inputs["render"]["depth"], dtype=np.float32)
+    depth = np.array(inputs["render"]["depth"], dtype=np.float32)  # a copy: a store's arrays may be read-only
     if model["blank_depth"]:
         depth = np.zeros_like(depth)
     robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot

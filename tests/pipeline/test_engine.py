@@ -88,3 +88,36 @@ def test_local_executors_size_themselves_to_the_cores_this_process_may_use(monke
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
     assert task.local_workers({"name": "processes", "n_workers": None}) == 4
     assert task.thread_counts({"name": "threads", "n_workers": 2}) == {"threads_per_task": 2, "threads_aggregate": 4}
+
+
+def test_a_stage_with_runs_when_has_tasks_only_where_its_predicate_holds():
+    from pipeline.engine.graph import Item, build_tasks
+    from pipeline.engine.stage import Registry, StageOutput
+
+    registry = Registry()
+    wanted = lambda p: bool(p["extra"]["on"])  # noqa: E731
+
+    @registry.register("base", "1", reads=())
+    def base(params, inputs, context):
+        return StageOutput({})
+
+    @registry.register("extra", "1", reads=("extra",), inputs=("base",), runs_when=wanted)
+    def extra(params, inputs, context):
+        return StageOutput({})
+
+    @registry.register("total", "1", reads=("extra",), inputs=("base@all",), optional_inputs={"extra@all": wanted},
+                       per_item=False)
+    def total(params, inputs, context):
+        return StageOutput({})
+
+    items = [Item(address=(i,), group="all", position=i, identity={"i": i}) for i in range(3)]
+    for on in (True, False):
+        tasks = build_tasks(registry, {"extra": {"on": on}}, items)
+        assert [t.stage for t in tasks] == ["base", "extra"] * 3 * on + ["base"] * 3 * (not on) + ["total"]
+        assert sum(name.startswith("extra@") for name in tasks[-1].inputs) == 3 * on
+    # an aggregate that reads it whatever the config says: named where it does not run
+    registry.register("strict", "1", reads=(), inputs=("extra@all",), per_item=False)(total)
+    with pytest.raises(ValueError, match="'extra' does not run for the all items"):
+        build_tasks(registry, {"extra": {"on": False}}, items)
+    with pytest.raises(ValueError, match="runs_when"):
+        registry.register("bad", "1", reads=(), per_item=False, runs_when=wanted)(lambda *a: None)
