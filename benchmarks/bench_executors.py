@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PER_SCENE = ("scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode")
+PER_SCENE = ("scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "path")
 
 
 def run_once(executor: str, scenes: int, base: Path) -> dict:

@@ -1,4 +1,5 @@
-# reachfcn: one run = the DAG scene -> grasps -> ik -> prune -> plan_check -> render -> encode -> train -> evaluate.
+# reachfcn: one run = the DAG scene -> grasps -> ik -> prune -> plan_check -> render -> encode [+ path] -> train ->
+# evaluate (path: the default model's path channels, one artifact a scene).
 # Groups below pick one option per axis; `+experiment=<name>` adds an experiment's deltas on top.
 defaults:
   - reachfcn_schema  # the typed schema (pipeline/schema.py): every value checked where the config is composed

@@ -408,12 +408,14 @@ def _path_key_params(params: dict) -> dict:
 @register("path", "1", reads=("model",), inputs=("scene", "grasps", "ik", "render"),
           imports=("components.learn.path_channels", "components.planning.depth"),
           key_params=_path_key_params, runs_when=lambda p: _reads_path(p),  # (defined below)
-          dims={"channels": ("channel", *PIXELS)})
+          dims={"channels": ("proposal", "channel")})
 def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The path channels of one scene (components/learn/path_channels.py): the straight path to each solved
     proposal's IK goal against the depth image as the model sees it (encode's depth channel: the rendered
     depth, zeros for the depth-blanked baseline). Per scene, so that the scenes' channels are computed in
-    parallel, once, and shared by train, evaluate and every model that reads them with the same settings."""
+    parallel, once, and shared by train, evaluate and every model that reads them with the same settings.
+    `channels` [m, C]: each proposal's values (grasps order; 0 for a goal without IK solution), the values
+    path_channels writes at its pixel: train and evaluate scatter them into the image, the rest is 0."""
     from components.learn.path_channels import PathChannelParams, path_channels
     from components.planning.depth import DepthRobot
 
@@ -427,9 +429,11 @@ def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
         canonical_json(scene.attrs["robot"]), lambda: DepthRobot(robot_model(scene)))
     started = time.perf_counter()
-    channels = path_channels(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
-                             grasps["uv"], ik["q"], ik["ok"], path_params)
-    return StageOutput({"channels": np.asarray(channels, dtype=np.float32)},
+    uv = np.asarray(grasps["uv"], dtype=np.int64)
+    image = path_channels(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"], uv, ik["q"], ik["ok"],
+                          path_params)  # [C, H, W]
+    channels = np.ascontiguousarray(np.asarray(image, dtype=np.float32)[:, uv[:, 1], uv[:, 0]].T)  # [m, C]
+    return StageOutput({"channels": channels},
                        {"n_channels": int(path_params.n_channels), "path_seconds": time.perf_counter() - started})
 
 
@@ -560,14 +564,22 @@ def _model_inputs(inputs: dict, role: str, params: dict, blank_depth: bool, path
     for i, position in enumerate(positions):
         encoded = inputs[f"encode@{role}/{position}"]
         x[i, :c_encoded], y[i], mask[i] = encoded["x"], encoded["y"], encoded["mask"]
+        encoded.release()  # copied: the view would keep them for the whole stage (1.5 GB at 2,400 scenes)
         if blank_depth:  # the baseline: does the image matter? (the proposal channels stay)
             blank_depth_channel(x[i, :c_encoded])
         if not reads_ik:
             continue
         uv, ik = inputs[f"grasps@{role}/{position}"]["uv"], inputs[f"ik@{role}/{position}"]
         x[i, c_encoded:c_encoded + c_ik] = ik_channels((h, w), uv, ik["q"], ik["ok"])
-        if path_params is not None:  # the path stage's, computed per scene from the same depth channel
-            x[i, c_encoded + c_ik:] = inputs[f"path@{role}/{position}"]["channels"]
+        if path_params is not None:  # the path stage's per-proposal values, at their pixels (0 elsewhere)
+            channels = np.asarray(inputs[f"path@{role}/{position}"]["channels"])
+            if channels.shape != (len(uv), c_path):
+                raise ValueError(f"path@{role}/{position}: channels of shape {channels.shape}, expected "
+                                 f"({len(uv)}, {c_path}) (the scene's proposals x the model's path channels)")
+            uv = np.asarray(uv, dtype=np.int64)
+            path_image = x[i, c_encoded + c_ik:]  # a view: [C, H, W]
+            path_image[:] = 0.0
+            path_image[:, uv[:, 1], uv[:, 0]] = channels.T
     return x, y, mask
 
 
@@ -594,7 +606,7 @@ def _reason_images(inputs: dict, shape: tuple[int, int]) -> np.ndarray:
     return out
 
 
-@register("train", "5", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
+@register("train", "4", reads=("model", "train", "loss", "seed"), inputs=("encode@train", "encode@val"),
           optional_inputs={"grasps@train": lambda p: _reads_reasons(p) or _reads_ik(p), "plan_check@train": _reads_reasons,
                            "ik@train": _reads_ik, "grasps@val": _reads_ik, "ik@val": _reads_ik,
                            "path@train": _reads_path, "path@val": _reads_path},
@@ -671,12 +683,12 @@ def _proposal_vectors(inputs: dict, role: str, p: np.ndarray) -> dict[str, np.nd
 def _evaluate_params(params: dict) -> dict:
     """evaluate's params: its own subtree, and `model.ik_channels` / `model.path_channels` only where set (the
     model's inputs then include each proposal's IK solution, so evaluate reads the ik artifacts, and the path
-    channels, which read the scene artifacts); other keys stay as they were."""
+    stage's artifacts); other keys stay as they were."""
     model = {flag: True for flag in ("ik_channels", "path_channels") if (params.get("model") or {}).get(flag, False)}
     return {"evaluate": params["evaluate"], **({"model": model} if model else {})}
 
 
-@register("evaluate", "6", reads=("evaluate", "model"),
+@register("evaluate", "5", reads=("evaluate", "model"),
           inputs=("train", "encode@test", "encode@val", "grasps@test", "plan_check@test", "reference@test"),
           optional_inputs={"ik@test": _reads_ik, "ik@val": _reads_ik, "grasps@val": _reads_ik,
                            "path@test": _reads_path, "path@val": _reads_path},
@@ -693,7 +705,7 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     trained = inputs["train"]
     state = load_state_dict_bytes(trained["checkpoint"].tobytes())
 
-    # the path channels with the settings the model was trained with, as the predictor does
+    # the path artifacts come from the same config as the train artifact; its record of their settings sizes x
     path_params = PathChannelParams(**trained.attrs["path_channels"]) if _reads_path(params) else None
 
     def predict(role: str):

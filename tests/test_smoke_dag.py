@@ -170,9 +170,11 @@ def test_the_default_model_reads_the_ik_and_path_channels(smoke):
     assert {name.split("/")[0] for name in evaluate.attrs["inputs"] if name.startswith("path@")} == {"path@test", "path@val"}
     paths = cc.by_scene(manifest, "path")
     assert len(paths) == 6 + 1 + 3
+    # one row a proposal (grasps order), zero where IK found no goal
     channels = np.asarray(paths[("test", 0)]["channels"])
-    mask = np.asarray(cc.by_scene(manifest, "encode")[("test", 0)]["mask"], bool)
-    assert channels.shape == (12, *mask.shape) and not channels[:, ~mask].any() and channels[:, mask].any()
+    solved = np.asarray(cc.by_scene(manifest, "ik")[("test", 0)]["ok"], bool)
+    assert channels.shape == (len(solved), 12) and solved.any()
+    assert not channels[~solved].any() and (np.abs(channels[solved]).sum(axis=1) > 0).all()
     grasps, ik, render, scene = (cc.by_scene(manifest, stage)[("test", 0)] for stage in ("grasps", "ik", "render", "scene"))
     proposals = Proposals(np.asarray(grasps["uv"]), np.asarray(grasps["theta"]), np.asarray(grasps["sigma"]),
                           np.asarray(grasps["normal"]), np.asarray(ik["q"]), np.asarray(ik["ok"], bool))

@@ -153,7 +153,7 @@ class ReachabilityPredictor:
                                  f"give the proposals columns q0..q{extra - 2} (rad) and ik_ok, or their grasp poses "
                                  f"(columns {', '.join(POSE_COLUMNS)}) and the robot to solve them")
             x = np.concatenate([x, ik_channels(depth.shape, proposals.uv, proposals.q, proposals.ik_ok)])
-        if path is not None:  # as train and evaluate compute them: from the depth channel the model sees
+        if path is not None:  # as the path stage computes them: from the depth channel the model sees
             if camera is None or robot is None:
                 raise ValueError("this model reads the path channels (trained with model.path_channels): give the "
                                  "camera and the robot (python -m pipeline.predict: --scene, a scene artifact)")

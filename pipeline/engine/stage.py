@@ -34,6 +34,12 @@ class ArtifactView(Mapping):
             self._cache[name] = self._loader(name)
         return self._cache[name]
 
+    def release(self, *names: str) -> None:
+        """Forget loaded arrays (all without names); a later read loads them again. For a stage that copies
+        many inputs into one array of its own and would otherwise hold every input twice."""
+        for name in names or list(self._cache):
+            self._cache.pop(name, None)
+
     def __iter__(self):
         return iter(self._names)
 
