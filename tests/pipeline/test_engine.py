@@ -121,3 +121,25 @@ def test_a_stage_with_runs_when_has_tasks_only_where_its_predicate_holds():
         build_tasks(registry, {"extra": {"on": False}}, items)
     with pytest.raises(ValueError, match="runs_when"):
         registry.register("bad", "1", reads=(), per_item=False, runs_when=wanted)(lambda *a: None)
+
+
+def test_an_artifact_view_reloads_what_it_released():
+    import numpy as np
+
+    from pipeline.engine.stage import ArtifactView
+
+    loads = []
+
+    def loader(name):
+        loads.append(name)
+        return np.arange(3) + len(loads)
+
+    view = ArtifactView("s", "k", {}, loader, ["a", "b"])
+    first = view["a"]
+    assert view["a"] is first and loads == ["a"]  # kept while held
+    view.release("a")
+    assert view["a"] is not first and loads == ["a", "a"]
+    view["b"]
+    view.release()  # all
+    view["b"]
+    assert loads == ["a", "a", "b", "b"]
