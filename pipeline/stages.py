@@ -414,9 +414,9 @@ def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     proposal's IK goal against the depth image as the model sees it (encode's depth channel: the rendered
     depth, zeros for the depth-blanked baseline). Per scene, so that the scenes' channels are computed in
     parallel, once, and shared by train, evaluate and every model that reads them with the same settings.
-    `channels` [m, C]: each proposal's values (grasps order; 0 for a goal without IK solution), the values
-    path_channels writes at its pixel: train and evaluate scatter them into the image, the rest is 0."""
-    from components.learn.path_channels import PathChannelParams, path_channels
+    `channels` [m, C]: each proposal's values (grasps order; 0 for a goal without IK solution), which train and
+    evaluate place at its pixel (path_channels' image; the rest is 0)."""
+    from components.learn.path_channels import PathChannelParams, path_channel_values
     from components.planning.depth import DepthRobot
 
     model = params["model"]
@@ -429,10 +429,8 @@ def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
         canonical_json(scene.attrs["robot"]), lambda: DepthRobot(robot_model(scene)))
     started = time.perf_counter()
-    uv = np.asarray(grasps["uv"], dtype=np.int64)
-    image = path_channels(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"], uv, ik["q"], ik["ok"],
-                          path_params)  # [C, H, W]
-    channels = np.ascontiguousarray(np.asarray(image, dtype=np.float32)[:, uv[:, 1], uv[:, 0]].T)  # [m, C]
+    channels = path_channel_values(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"], grasps["uv"],
+                                   ik["q"], ik["ok"], path_params)  # [m, C]
     return StageOutput({"channels": channels},
                        {"n_channels": int(path_params.n_channels), "path_seconds": time.perf_counter() - started})
 
@@ -551,6 +549,7 @@ def _model_inputs(inputs: dict, role: str, params: dict, blank_depth: bool, path
     scene: the default model's 24 channels of 2,400 scenes at 160x120 are 4.4 GB, and copies to append
     channels would hold two such arrays at once."""
     from components.learn.encode import blank_depth_channel, ik_channels
+    from components.learn.path_channels import place_path_values
 
     positions = sorted(n.split("/", 1)[1] for n in inputs if n.startswith(f"encode@{role}/"))
     first = inputs[f"encode@{role}/{positions[0]}"]
@@ -576,10 +575,8 @@ def _model_inputs(inputs: dict, role: str, params: dict, blank_depth: bool, path
             if channels.shape != (len(uv), c_path):
                 raise ValueError(f"path@{role}/{position}: channels of shape {channels.shape}, expected "
                                  f"({len(uv)}, {c_path}) (the scene's proposals x the model's path channels)")
-            uv = np.asarray(uv, dtype=np.int64)
-            path_image = x[i, c_encoded + c_ik:]  # a view: [C, H, W]
-            path_image[:] = 0.0
-            path_image[:, uv[:, 1], uv[:, 0]] = channels.T
+            x[i, c_encoded + c_ik:] = 0.0
+            place_path_values(x[i, c_encoded + c_ik:], uv, channels)  # a view of x: [C, H, W]
     return x, y, mask
 
 

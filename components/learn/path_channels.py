@@ -104,9 +104,27 @@ def _nearest_surface_over_footprint(pooled, u, v, z, radius, inside, camera):
 
 def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
                   params: PathChannelParams | None = None) -> np.ndarray:
-    """[params.n_channels, H, W] float32 (see the module doc). depth [H, W] metres (0 = no return); camera: its
-    intrinsics and world_from_camera; robot: a components.planning.depth.DepthRobot (spheres and model);
-    q_start [J]; uv [m, 2] int (column, row) inside the image; q [m, J] rad; ok [m] bool."""
+    """[params.n_channels, H, W] float32 (see the module doc): path_channel_values at each proposal's pixel."""
+    params = params or PathChannelParams()
+    depth = np.asarray(depth)
+    out = np.zeros((params.n_channels, *depth.shape[-2:]), dtype=np.float32)
+    place_path_values(out, uv, path_channel_values(depth, camera, robot, q_start, uv, q, ok, params))
+    return out
+
+
+def place_path_values(out: np.ndarray, uv, values: np.ndarray) -> None:
+    """Write each proposal's path channel values (values [m, C]) at its pixel (uv [m, 2], column and row) of out
+    [C, H, W], in place; the other pixels are left as they are."""
+    uv = np.asarray(uv, dtype=np.int64).reshape(-1, 2)
+    out[:, uv[:, 1], uv[:, 0]] = np.asarray(values).T
+
+
+def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
+                        params: PathChannelParams | None = None) -> np.ndarray:
+    """[m, params.n_channels] float32: each proposal's path channels (see the module doc; 0 for a goal without
+    IK solution). depth [H, W] metres (0 = no return); camera: its intrinsics and world_from_camera; robot: a
+    components.planning.depth.DepthRobot (spheres and model); q_start [J]; uv [m, 2] int (column, row) inside
+    the image; q [m, J] rad; ok [m] bool."""
     params = params or PathChannelParams()
     depth = np.asarray(depth, dtype=np.float32)
     h, w = depth.shape
@@ -117,7 +135,7 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
         raise ValueError(f"path channels: q {q.shape} and ok {ok.shape} must have one row per proposal ({len(uv)})")
     if len(uv) and (uv[:, 0].min() < 0 or uv[:, 0].max() >= w or uv[:, 1].min() < 0 or uv[:, 1].max() >= h):
         raise ValueError(f"path channels: uv lies outside the {w}x{h} image")
-    out = np.zeros((params.n_channels, h, w), dtype=np.float32)
+    out = np.zeros((len(uv), params.n_channels), dtype=np.float32)
     solved = np.flatnonzero(ok)
     if not solved.size:
         return out
@@ -195,9 +213,8 @@ def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             if occupancy is not None:
                 clear = (occupancy.clearance(centers) - radius).reshape(c, params.segments, -1)
                 clearance_min[lo:lo + c] = clipped_min(clear)
-    rows, cols = uv[solved, 1], uv[solved, 0]
-    out[: params.segments, rows, cols] = gap_min.T
-    out[params.segments:2 * params.segments, rows, cols] = shell_share.T
+    out[solved, : params.segments] = gap_min
+    out[solved, params.segments:2 * params.segments] = shell_share
     if params.clearance:
-        out[2 * params.segments:, rows, cols] = clearance_min.T
+        out[solved, 2 * params.segments:] = clearance_min
     return out
