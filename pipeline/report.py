@@ -846,6 +846,54 @@ def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None =
     return lines
 
 
+def twin_lead_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = None) -> list[str]:
+    """What the learning curve predicts for the FCN's own context: for each path-channel model's curve with its
+    per-pixel twin (PATH_TWIN_OF, trained alike) at >= TREND_POINTS sizes, the full model's lead over the twin at
+    p = 0.5, overall and on the scene-dependent proposals (means over the replicates of `rows` that have their
+    own twin), a least-squares line of the overall lead in log2(training scenes) over the largest TREND_POINTS
+    sizes, and where that line crosses zero. A lead within a replicate's spread (a few tenths) is no lead."""
+    rows = rows or []
+    pool = rows or [r for curve in curves.values() for r in curve]
+    lines = []
+    for key, curve in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1], VARIANTS.index(kv[0][2]))):
+        base, noise, _, network, *_ = key
+        twin_variant = PATH_TWIN_OF.get(network or curve[0].get("variant"))
+        if _is_baseline(curve[0]) or twin_variant is None:
+            continue
+        leads, dep_leads, counts = {}, {}, {}
+        for full in curve:
+            pairs = [(r, find_variant(pool, r, twin_variant)) for r in [full, *replicates_of(full, rows)]]
+            pairs = [(r, t) for r, t in pairs if t is not None]
+            if not pairs:
+                continue
+            n = full["scenes"]["train"]
+            leads[n] = float(np.mean([_lead(r["metrics"]["accuracy"], t["metrics"]["accuracy"]) for r, t in pairs]))
+            dep = [_lead((_dependent(r) or {}).get("accuracy"), (_dependent(t) or {}).get("accuracy")) for r, t in pairs]
+            dep_leads[n] = None if any(d is None for d in dep) else float(np.mean(dep))
+            counts[n] = len(pairs)
+        shared = sorted(leads)
+        if len(shared) < TREND_POINTS:
+            continue
+        fit = shared[-TREND_POINTS:]
+        slope, intercept = np.polyfit(np.log2(np.asarray(fit, dtype=np.float64)), [leads[n] for n in fit], 1)
+        listed = ", ".join(f"{n}: {leads[n]:+.1f}" + ("" if dep_leads[n] is None else f" / {dep_leads[n]:+.1f}")
+                           + (f" (mean of {counts[n]} replicates)" if counts[n] > 1 else "") for n in shared)
+        last = fit[-1]
+        slope = slope if abs(slope) > 1e-9 else 0.0  # a flat line (float noise) crosses nowhere
+        if slope > 0 and intercept + slope * np.log2(last) < 0:
+            crossing = 2 ** (-intercept / slope)
+            verdict = f"the line crosses zero at about {crossing:,.0f} training scenes"
+        elif slope > 0:
+            verdict = f"the line is above zero at {last} scenes"
+        else:
+            verdict = "the lead does not grow there: more scenes of this kind are not predicted to put the FCN ahead"
+        lines.append(f"- {base}, {_model_name(curve[0])}, noise={noise}: lead over {VARIANT_NAMES[twin_variant]} at "
+                     f"p = 0.5 by training scenes, overall / scene-dependent: {listed}; over "
+                     f"{', '.join(str(n) for n in fit)} the overall lead grows {slope:+.1f} points per doubling and "
+                     f"{verdict} (see the run-to-run spread).")
+    return lines
+
+
 def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> list[str]:
     curves = learning_curves(rows)
     if not curves:
@@ -875,6 +923,11 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
         lines += ["", f"What the curve predicts for the image gain (goal >= {IMAGE_GAIN_GOAL:.0f} points on the new "
                   f"protocol): a straight line in log2(training scenes) through the largest {TREND_POINTS} sizes "
                   "with a blanked twin.", ""] + trends
+    twin_trends = twin_lead_trends(curves, rows)
+    if twin_trends:
+        lines += ["", "What the curve predicts for the FCN's own context (its lead over the per-pixel model with the "
+                  f"same path channels; goal > 0): a straight line in log2(training scenes) through the largest "
+                  f"{TREND_POINTS} sizes with that twin.", ""] + twin_trends
     try:
         from components.evaluate.figures import _pyplot
 

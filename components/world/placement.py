@@ -78,10 +78,18 @@ class PlacedObject:
 
     def __post_init__(self):
         self.xy_radius = float(np.max(np.linalg.norm(self.vertices[:, :2].astype(np.float64), axis=1)))
-        self.bvh = fcl.BVHModel()
-        self.bvh.beginModel(len(self.vertices), len(self.faces))
-        self.bvh.addSubModel(self.vertices.astype(np.float64), self.faces.astype(np.int64))
-        self.bvh.endModel()
+        self._bvh: fcl.BVHModel | None = None
+
+    @property
+    def bvh(self) -> fcl.BVHModel:
+        """The mesh's FCL model, built on first use: placement asks for it only where bounding discs overlap
+        or an obstacle is near (~15 ms a mug mesh, most of a tabletop scene's sampling before)."""
+        if self._bvh is None:
+            self._bvh = fcl.BVHModel()
+            self._bvh.beginModel(len(self.vertices), len(self.faces))
+            self._bvh.addSubModel(self.vertices.astype(np.float64), self.faces.astype(np.int64))
+            self._bvh.endModel()
+        return self._bvh
 
     def collision_object(self, world_from_object: np.ndarray) -> fcl.CollisionObject:
         return fcl.CollisionObject(self.bvh, fcl.Transform(world_from_object[:3, :3], world_from_object[:3, 3]))
@@ -134,7 +142,8 @@ def place_upright(objects: list[PlacedObject], *, support_z: float, sample_regio
 def _place_once(objects: list[PlacedObject], *, support_z: float, sample_region: Rect, footprint_region: Rect,
                 workspace: Workspace, clearance: float, max_attempts: int, rng: np.random.Generator,
                 obstacle: fcl.CollisionObject | None, what: str) -> None:
-    placed: list[tuple[PlacedObject, fcl.CollisionObject, np.ndarray]] = []
+    # (object, its FCL object at its pose or None until a narrow phase needs it, its xy)
+    placed: list[list] = []
     for k, obj in enumerate(objects):
         vertices = obj.vertices.astype(np.float64)
         for _ in range(max_attempts):
@@ -147,15 +156,27 @@ def _place_once(objects: list[PlacedObject], *, support_z: float, sample_region:
                 continue
             if not workspace.touches(world_vertices):
                 continue
-            candidate = obj.collision_object(world_from_object)
+            candidate = obj.collision_object(world_from_object) if obstacle is not None else None
             if obstacle is not None and too_close(candidate, obstacle, clearance):
                 continue
-            # Broad phase: upright objects whose bounding discs are apart by clearance cannot be closer.
-            if any(np.hypot(x - xy[0], y - xy[1]) <= obj.xy_radius + other.xy_radius + clearance
-                   and too_close(candidate, other_fcl, clearance) for other, other_fcl, xy in placed):
+            # Broad phase: upright objects whose bounding discs are apart by clearance cannot be closer; the
+            # FCL objects (and their meshes' BVHs) are built only for the pairs that reach the narrow phase.
+            rejected = False
+            for entry in placed:
+                other, other_fcl, xy = entry
+                if np.hypot(x - xy[0], y - xy[1]) > obj.xy_radius + other.xy_radius + clearance:
+                    continue
+                if candidate is None:
+                    candidate = obj.collision_object(world_from_object)
+                if other_fcl is None:
+                    other_fcl = entry[1] = other.collision_object(other.world_from_object)
+                if too_close(candidate, other_fcl, clearance):
+                    rejected = True
+                    break
+            if rejected:
                 continue
             obj.world_from_object = world_from_object
-            placed.append((obj, candidate, np.array([x, y])))
+            placed.append([obj, candidate, np.array([x, y])])
             break
         else:
             raise RuntimeError(f"{what}: could not place object {k + 1} of scene.n_objects={len(objects)} "

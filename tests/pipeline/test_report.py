@@ -268,6 +268,39 @@ def test_learning_curve_projects_the_image_gain_from_its_largest_sizes():
     assert image_gain_trends(learning_curves([r for r in rows if not r["blank_depth"] or r["scenes"]["train"] < 600])) == []
 
 
+def test_learning_curve_projects_the_lead_over_the_per_pixel_twin():
+    from pipeline.report import learning_curves, twin_lead_trends
+
+    def path_row(variant, n, accuracy, dependent):
+        row = _row("varied_tabletop", train=n, accuracy=accuracy)
+        row.update(variant=variant, network=variant)
+        row["metrics"]["scene_dependent"] = {"accuracy": dependent, "n_proposals": 2000, "share": 0.25}
+        return row
+
+    rows = []
+    # leads -1.0 at 300, -0.5 at 600, 0.0 at 1200, +0.5 at 2400: +0.5 a doubling over the largest three
+    for n, full, twin in ((300, 0.90, 0.91), (600, 0.91, 0.915), (1200, 0.92, 0.92), (2400, 0.93, 0.925)):
+        rows += [path_row("fcn_pixel_ik_path", n, full, full - 0.01), path_row("context_free_ik_path", n, twin, twin)]
+    (line,) = twin_lead_trends(learning_curves(rows))
+    assert "300: -1.0 / -2.0, 600: -0.5 / -1.5, 1200: +0.0 / -1.0, 2400: +0.5 / -0.5" in line
+    assert "over 600, 1200, 2400 the overall lead grows +0.5 points per doubling" in line
+    assert "the line is above zero at 2400 scenes" in line
+    # behind at the largest size, but closing: the line names where it would cross zero
+    for r in rows:  # leads -1.5 at 600, -1.0 at 1200, -0.5 at 2400: zero at 4,800
+        if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] >= 600:
+            r["metrics"]["accuracy"] = {600: 0.925, 1200: 0.93, 2400: 0.935}[r["scenes"]["train"]]
+    (line,) = twin_lead_trends(learning_curves(rows))
+    assert "the line crosses zero at about 4,800 training scenes" in line
+    # a lead that shrinks predicts nothing; a full model without twins at three sizes gives no line
+    for r in rows:
+        if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] == 2400:
+            r["metrics"]["accuracy"] = 0.95
+    (line,) = twin_lead_trends(learning_curves(rows))
+    assert "does not grow there" in line
+    assert twin_lead_trends(learning_curves([r for r in rows if r["variant"] != "context_free_ik_path"
+                                             or r["scenes"]["train"] < 1200])) == []
+
+
 def test_rows_labelled_by_an_older_ik_are_named_apart(tmp_path, monkeypatch):
     import zarr
 

@@ -185,3 +185,26 @@ def _make_bvh(vertices, faces):
     bvh.addSubModel(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
     bvh.endModel()
     return bvh
+
+
+def test_placement_builds_fcl_models_only_for_pairs_whose_discs_meet(corpus):
+    """The narrow phase (and each mesh's BVH) runs only where bounding discs overlap or an obstacle is near: a
+    lone object builds none; crowded ones do, and keep their clearance as measured by FCL on meshes built apart."""
+    (lone,) = [PlacedObject(*corpus.mesh_arrays(i)) for i in corpus.sample("train", 1, np.random.default_rng(0))]
+    place_upright([lone], support_z=0.0, sample_region=Rect((0.3, 0.5), (-0.1, 0.1)),
+                  footprint_region=Rect((0.0, 1.0), (-0.5, 0.5)), workspace=Workspace((0.4, 0.0, 0.0), 1.0),
+                  clearance=0.01, max_attempts=10, rng=np.random.default_rng(1))
+    assert lone.world_from_object is not None and lone._bvh is None
+    crowded = [PlacedObject(*corpus.mesh_arrays(i)) for i in corpus.sample("train", 4, np.random.default_rng(0))]
+    place_upright(crowded, support_z=0.0, sample_region=Rect((0.3, 0.5), (-0.1, 0.1)),
+                  footprint_region=Rect((0.0, 1.0), (-0.5, 0.5)), workspace=Workspace((0.4, 0.0, 0.0), 1.0),
+                  clearance=0.01, max_attempts=2000, rng=np.random.default_rng(1))
+    assert any(obj._bvh is not None for obj in crowded)
+    worlds = []
+    for obj in crowded:
+        pose = obj.world_from_object
+        worlds.append(fcl.CollisionObject(_make_bvh(obj.vertices.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3],
+                                                    obj.faces), fcl.Transform()))
+    for i in range(len(worlds)):
+        for j in range(i):
+            assert fcl.distance(worlds[i], worlds[j], fcl.DistanceRequest(), fcl.DistanceResult()) >= 0.01 - 1e-6
