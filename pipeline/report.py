@@ -804,6 +804,7 @@ def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:
     return {k: [v[n] for n in sorted(v)] for k, v in curves.items() if len(v) >= 2}
 
 
+TWIN_LEVEL = 0.5  # points: the replicates' spread of the fixed-table rows (docs/experiments.md, sessions 15-18)
 TREND_POINTS = 3  # the image-gain trend is fitted over a curve's largest sizes, where the image has begun to count
 IMAGE_GAIN_GOAL = 10.0  # points of accuracy (issue 10, new protocol)
 
@@ -849,9 +850,10 @@ def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None =
 def twin_lead_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = None) -> list[str]:
     """What the learning curve predicts for the FCN's own context: for each path-channel model's curve with its
     per-pixel twin (PATH_TWIN_OF, trained alike) at >= TREND_POINTS sizes, the full model's lead over the twin at
-    p = 0.5, overall and on the scene-dependent proposals (means over the replicates of `rows` that have their
-    own twin), a least-squares line of the overall lead in log2(training scenes) over the largest TREND_POINTS
-    sizes, and where that line crosses zero. A lead within a replicate's spread (a few tenths) is no lead."""
+    the threshold each one's validation scenes choose (robust to a last epoch that drifts in calibration) and on
+    the scene-dependent proposals at p = 0.5 (means over the replicates of `rows` that have their own twin), a
+    least-squares line of the tuned lead in log2(training scenes) over the largest TREND_POINTS sizes, and where
+    that line crosses zero. A line within TWIN_LEVEL points of zero at the largest size is level, not a lead."""
     rows = rows or []
     pool = rows or [r for curve in curves.values() for r in curve]
     lines = []
@@ -863,11 +865,11 @@ def twin_lead_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = 
         leads, dep_leads, counts = {}, {}, {}
         for full in curve:
             pairs = [(r, find_variant(pool, r, twin_variant)) for r in [full, *replicates_of(full, rows)]]
-            pairs = [(r, t) for r, t in pairs if t is not None]
+            pairs = [(r, t) for r, t in pairs if t is not None and _tuned(r) is not None and _tuned(t) is not None]
             if not pairs:
                 continue
             n = full["scenes"]["train"]
-            leads[n] = float(np.mean([_lead(r["metrics"]["accuracy"], t["metrics"]["accuracy"]) for r, t in pairs]))
+            leads[n] = float(np.mean([_lead(_tuned(r), _tuned(t)) for r, t in pairs]))
             dep = [_lead((_dependent(r) or {}).get("accuracy"), (_dependent(t) or {}).get("accuracy")) for r, t in pairs]
             dep_leads[n] = None if any(d is None for d in dep) else float(np.mean(dep))
             counts[n] = len(pairs)
@@ -880,16 +882,19 @@ def twin_lead_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = 
                            + (f" (mean of {counts[n]} replicates)" if counts[n] > 1 else "") for n in shared)
         last = fit[-1]
         slope = slope if abs(slope) > 1e-9 else 0.0  # a flat line (float noise) crosses nowhere
-        if slope > 0 and intercept + slope * np.log2(last) < 0:
+        at_last = intercept + slope * np.log2(last)
+        if abs(at_last) < TWIN_LEVEL:
+            verdict = f"the line is level with the twin at {last} scenes (within {TWIN_LEVEL} points)"
+        elif slope > 0 and at_last < 0:
             crossing = 2 ** (-intercept / slope)
             verdict = f"the line crosses zero at about {crossing:,.0f} training scenes"
-        elif slope > 0:
+        elif at_last > 0:
             verdict = f"the line is above zero at {last} scenes"
         else:
             verdict = "the lead does not grow there: more scenes of this kind are not predicted to put the FCN ahead"
-        lines.append(f"- {base}, {_model_name(curve[0])}, noise={noise}: lead over {VARIANT_NAMES[twin_variant]} at "
-                     f"p = 0.5 by training scenes, overall / scene-dependent: {listed}; over "
-                     f"{', '.join(str(n) for n in fit)} the overall lead grows {slope:+.1f} points per doubling and "
+        lines.append(f"- {base}, {_model_name(curve[0])}, noise={noise}: lead over {VARIANT_NAMES[twin_variant]} by "
+                     f"training scenes, at the tuned threshold / on the scene-dependent proposals at p = 0.5: {listed}; "
+                     f"over {', '.join(str(n) for n in fit)} the tuned lead grows {slope:+.1f} points per doubling and "
                      f"{verdict} (see the run-to-run spread).")
     return lines
 
@@ -926,7 +931,7 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
     twin_trends = twin_lead_trends(curves, rows)
     if twin_trends:
         lines += ["", "What the curve predicts for the FCN's own context (its lead over the per-pixel model with the "
-                  f"same path channels; goal > 0): a straight line in log2(training scenes) through the largest "
+                  f"same path channels at the tuned threshold; goal > 0): a straight line in log2(training scenes) through the largest "
                   f"{TREND_POINTS} sizes with that twin.", ""] + twin_trends
     try:
         from components.evaluate.figures import _pyplot

@@ -274,27 +274,38 @@ def test_learning_curve_projects_the_lead_over_the_per_pixel_twin():
     def path_row(variant, n, accuracy, dependent):
         row = _row("varied_tabletop", train=n, accuracy=accuracy)
         row.update(variant=variant, network=variant)
+        row["metrics"]["tuned"] = {"test_accuracy": accuracy}
         row["metrics"]["scene_dependent"] = {"accuracy": dependent, "n_proposals": 2000, "share": 0.25}
         return row
 
     rows = []
-    # leads -1.0 at 300, -0.5 at 600, 0.0 at 1200, +0.5 at 2400: +0.5 a doubling over the largest three
-    for n, full, twin in ((300, 0.90, 0.91), (600, 0.91, 0.915), (1200, 0.92, 0.92), (2400, 0.93, 0.925)):
+    # leads -2.0 at 300, -1.0 at 600, 0.0 at 1200, +1.0 at 2400: +1.0 a doubling over the largest three
+    for n, full, twin in ((300, 0.90, 0.92), (600, 0.91, 0.92), (1200, 0.92, 0.92), (2400, 0.93, 0.92)):
         rows += [path_row("fcn_pixel_ik_path", n, full, full - 0.01), path_row("context_free_ik_path", n, twin, twin)]
     (line,) = twin_lead_trends(learning_curves(rows))
-    assert "300: -1.0 / -2.0, 600: -0.5 / -1.5, 1200: +0.0 / -1.0, 2400: +0.5 / -0.5" in line
-    assert "over 600, 1200, 2400 the overall lead grows +0.5 points per doubling" in line
+    assert "300: -2.0 / -3.0, 600: -1.0 / -2.0, 1200: +0.0 / -1.0, 2400: +1.0 / +0.0" in line
+    assert "over 600, 1200, 2400 the tuned lead grows +1.0 points per doubling" in line
     assert "the line is above zero at 2400 scenes" in line
+    # the lead is read at the tuned threshold: a twin whose last epoch drifts at p = 0.5 does not make one
+    for r in rows:
+        if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] == 2400:
+            r["metrics"]["accuracy"] = 0.80
+    assert "2400: +1.0 / +0.0" in twin_lead_trends(learning_curves(rows))[0]
     # behind at the largest size, but closing: the line names where it would cross zero
-    for r in rows:  # leads -1.5 at 600, -1.0 at 1200, -0.5 at 2400: zero at 4,800
+    for r in rows:  # leads -3.0 at 600, -2.0 at 1200, -1.0 at 2400: zero at 4,800
         if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] >= 600:
-            r["metrics"]["accuracy"] = {600: 0.925, 1200: 0.93, 2400: 0.935}[r["scenes"]["train"]]
+            r["metrics"]["tuned"]["test_accuracy"] = {600: 0.94, 1200: 0.94, 2400: 0.94}[r["scenes"]["train"]]
     (line,) = twin_lead_trends(learning_curves(rows))
     assert "the line crosses zero at about 4,800 training scenes" in line
+    # within TWIN_LEVEL of zero at the largest size: level, whatever the slope
+    for r in rows:
+        if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] >= 600:
+            r["metrics"]["tuned"]["test_accuracy"] = {600: 0.922, 1200: 0.921, 2400: 0.929}[r["scenes"]["train"]]
+    assert "level with the twin at 2400 scenes" in twin_lead_trends(learning_curves(rows))[0]
     # a lead that shrinks predicts nothing; a full model without twins at three sizes gives no line
     for r in rows:
         if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] == 2400:
-            r["metrics"]["accuracy"] = 0.95
+            r["metrics"]["tuned"]["test_accuracy"] = 0.96
     (line,) = twin_lead_trends(learning_curves(rows))
     assert "does not grow there" in line
     assert twin_lead_trends(learning_curves([r for r in rows if r["variant"] != "context_free_ik_path"
