@@ -809,6 +809,14 @@ TREND_POINTS = 3  # the image-gain trend is fitted over a curve's largest sizes,
 IMAGE_GAIN_GOAL = 10.0  # points of accuracy (issue 10, new protocol)
 
 
+def _log2_line(values: dict[int, float]) -> tuple[list[int], float, float]:
+    """The trends' fit: (the largest TREND_POINTS sizes, slope, intercept) of a least-squares line of
+    values[size] in log2(size)."""
+    fit = sorted(values)[-TREND_POINTS:]
+    slope, intercept = np.polyfit(np.log2(np.asarray(fit, dtype=np.float64)), [values[n] for n in fit], 1)
+    return fit, slope, intercept
+
+
 def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = None) -> list[str]:
     """What the learning curve predicts: for each full model's curve with a blanked twin trained alike at
     >= TREND_POINTS sizes, the image gain at the tuned threshold (full minus blanked, points) at each size (the
@@ -831,8 +839,7 @@ def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None =
         shared = sorted(gains)
         if len(shared) < TREND_POINTS:
             continue
-        fit = shared[-TREND_POINTS:]
-        slope, intercept = np.polyfit(np.log2(np.asarray(fit, dtype=np.float64)), [gains[n] for n in fit], 1)
+        fit, slope, intercept = _log2_line(gains)
         listed = ", ".join(f"{n}: {gains[n]:+.1f}" + (f" (mean of {counts[n]} replicates)" if counts[n] > 1 else "")
                            for n in shared)
         if slope > 0:
@@ -876,8 +883,7 @@ def twin_lead_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = 
         shared = sorted(leads)
         if len(shared) < TREND_POINTS:
             continue
-        fit = shared[-TREND_POINTS:]
-        slope, intercept = np.polyfit(np.log2(np.asarray(fit, dtype=np.float64)), [leads[n] for n in fit], 1)
+        fit, slope, intercept = _log2_line(leads)
         listed = ", ".join(f"{n}: {leads[n]:+.1f}" + ("" if dep_leads[n] is None else f" / {dep_leads[n]:+.1f}")
                            + (f" (mean of {counts[n]} replicates)" if counts[n] > 1 else "") for n in shared)
         last = fit[-1]
