@@ -817,6 +817,13 @@ def _log2_line(values: dict[int, float]) -> tuple[list[int], float, float]:
     return fit, slope, intercept
 
 
+def _grows(fit: list[int], slope: float) -> bool:
+    """Whether a fitted line grows by more than run-to-run noise: its rise across the fitted sizes must exceed
+    TWIN_LEVEL (the replicates' spread). A smaller positive slope is noise, and projecting it would name an
+    absurd size (millions of scenes for a slope of a few hundredths of a point per doubling)."""
+    return slope * float(np.log2(fit[-1] / fit[0])) > TWIN_LEVEL
+
+
 def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = None) -> list[str]:
     """What the learning curve predicts: for each full model's curve with a blanked twin trained alike at
     >= TREND_POINTS sizes, the image gain at the tuned threshold (full minus blanked, points) at each size (the
@@ -842,12 +849,14 @@ def image_gain_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None =
         fit, slope, intercept = _log2_line(gains)
         listed = ", ".join(f"{n}: {gains[n]:+.1f}" + (f" (mean of {counts[n]} replicates)" if counts[n] > 1 else "")
                            for n in shared)
-        if slope > 0:
+        if intercept + slope * np.log2(fit[-1]) >= IMAGE_GAIN_GOAL:
+            verdict = f"the line is above {IMAGE_GAIN_GOAL:+.0f} at {fit[-1]} scenes already"
+        elif _grows(fit, slope):
             needed = 2 ** ((IMAGE_GAIN_GOAL - intercept) / slope)
-            verdict = (f"the line reaches {IMAGE_GAIN_GOAL:+.0f} at about {needed:,.0f} training scenes"
-                       if needed > fit[-1] else f"the line is above {IMAGE_GAIN_GOAL:+.0f} at {fit[-1]} scenes already")
+            verdict = f"the line reaches {IMAGE_GAIN_GOAL:+.0f} at about {needed:,.0f} training scenes"
         else:
-            verdict = "the gain does not grow there: more scenes of this kind are not predicted to reach the goal"
+            verdict = (f"the gain does not grow there (a rise within {TWIN_LEVEL} points across those sizes is "
+                       "noise): more scenes of this kind are not predicted to reach the goal")
         lines.append(f"- {base}, {_model_name(curve[0])}, noise={noise}: image gain at the tuned threshold by training "
                      f"scenes {listed}; over {', '.join(str(n) for n in fit)} it grows {slope:+.1f} points per doubling "
                      f"and {verdict} (see the run-to-run spread).")
@@ -891,13 +900,14 @@ def twin_lead_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = 
         at_last = intercept + slope * np.log2(last)
         if abs(at_last) < TWIN_LEVEL:
             verdict = f"the line is level with the twin at {last} scenes (within {TWIN_LEVEL} points)"
-        elif slope > 0 and at_last < 0:
+        elif _grows(fit, slope) and at_last < 0:
             crossing = 2 ** (-intercept / slope)
             verdict = f"the line crosses zero at about {crossing:,.0f} training scenes"
         elif at_last > 0:
             verdict = f"the line is above zero at {last} scenes"
         else:
-            verdict = "the lead does not grow there: more scenes of this kind are not predicted to put the FCN ahead"
+            verdict = (f"the lead does not grow there (a rise within {TWIN_LEVEL} points across those sizes is "
+                       "noise): more scenes of this kind are not predicted to put the FCN ahead")
         lines.append(f"- {base}, {_model_name(curve[0])}, noise={noise}: lead over {VARIANT_NAMES[twin_variant]} by "
                      f"training scenes, at the tuned threshold / on the scene-dependent proposals at p = 0.5: {listed}; "
                      f"over {', '.join(str(n) for n in fit)} the tuned lead grows {slope:+.1f} points per doubling and "

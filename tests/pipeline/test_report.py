@@ -264,6 +264,20 @@ def test_learning_curve_projects_the_image_gain_from_its_largest_sizes():
     f["metrics"]["tuned"], b["metrics"]["tuned"] = {"test_accuracy": 0.83}, {"test_accuracy": 0.82}
     (line,) = image_gain_trends(learning_curves(rows + [f, b]), rows + [f, b])
     assert "2400: +2.0 (mean of 2 replicates)" in line
+    # a rise within the replicates' spread (TWIN_LEVEL) across the fitted sizes is no growth: no projected size
+    for r in rows:
+        if r["blank_depth"] and r["scenes"]["train"] >= 600:
+            full = next(f for f in rows if not f["blank_depth"] and f["scenes"]["train"] == r["scenes"]["train"])
+            gain = {600: 0.040, 1200: 0.041, 2400: 0.042}[r["scenes"]["train"]]  # +0.1 a doubling
+            r["metrics"]["tuned"]["test_accuracy"] = full["metrics"]["tuned"]["test_accuracy"] - gain
+    (line,) = image_gain_trends(learning_curves(rows))
+    assert "does not grow there" in line and "training scenes (see" not in line
+    # a flat gain already above the goal says so
+    for r in rows:
+        if r["blank_depth"] and r["scenes"]["train"] >= 600:
+            r["metrics"]["tuned"]["test_accuracy"] -= 0.10
+    (line,) = image_gain_trends(learning_curves(rows))
+    assert "above +10 at 2400 scenes already" in line
     # without a blanked twin at three sizes there is no trend
     assert image_gain_trends(learning_curves([r for r in rows if not r["blank_depth"] or r["scenes"]["train"] < 600])) == []
 
@@ -302,6 +316,14 @@ def test_learning_curve_projects_the_lead_over_the_per_pixel_twin():
         if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] >= 600:
             r["metrics"]["tuned"]["test_accuracy"] = {600: 0.922, 1200: 0.921, 2400: 0.929}[r["scenes"]["train"]]
     assert "level with the twin at 2400 scenes" in twin_lead_trends(learning_curves(rows))[0]
+    # behind and closing by less than the replicates' spread across the fitted sizes: no crossing is named
+    for r in rows:  # leads -1.2, -1.1, -1.0: +0.1 a doubling
+        if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] >= 600:
+            full = next(f for f in rows if f["variant"] == "fcn_pixel_ik_path" and f["scenes"]["train"] == r["scenes"]["train"])
+            lead = {600: 0.012, 1200: 0.011, 2400: 0.010}[r["scenes"]["train"]]
+            r["metrics"]["tuned"]["test_accuracy"] = full["metrics"]["tuned"]["test_accuracy"] + lead
+    (line,) = twin_lead_trends(learning_curves(rows))
+    assert "does not grow there" in line and "crosses zero" not in line
     # a lead that shrinks predicts nothing; a full model without twins at three sizes gives no line
     for r in rows:
         if r["variant"] == "context_free_ik_path" and r["scenes"]["train"] == 2400:
