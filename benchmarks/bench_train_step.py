@@ -21,6 +21,10 @@ faults per step, a sign of the allocator handing memory back to the kernel and f
 - lightning_nolog lightning_old with log_every_n_steps=50
 - lightning_nodet lightning_old with deterministic=False
 - train_fcn      train_fcn itself (as the train stage calls it), timed by the same per-batch callback
+- default_model  the default model's step (conf/model/fcn_pixel.yaml: the pixel path and head over proposal
+                 pixels, --in-channels input channels, 28 for the IK and path channels with the clearance,
+                 ~1.1% proposal pixels as in tabletop_mugs), deterministic, no fill, channels_last, as
+                 ReachabilityModule runs it; --model-width 0.25 and 0.125 compare the widths (session 20)
 - train_fcn_val  train_fcn with as many validation scenes as training scenes and keep_best=True: its
                  fit_s_per_step against train_fcn's is what validating every epoch costs
 """
@@ -44,7 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 ALL = ("bare", "bare_det", "bare_det_nofill", "bare_det_nofill_cl", "bare_cl", "bare_cl_bf16", "bare_1thread", "lightning_old",
-       "lightning_nolog", "lightning_nodet", "train_fcn", "train_fcn_val", "bare_compile")
+       "lightning_nolog", "lightning_nodet", "train_fcn", "train_fcn_val", "default_model", "bare_compile")
 
 
 def scenes(n: int, h: int, w: int, seed: int = 0):
@@ -106,6 +110,52 @@ def bare(x, y, mask, args, deterministic=False, channels_last=False, threads=Non
         if compile_s is not None:
             out["first_step_s"] = compile_s
         return out
+    finally:
+        torch.set_num_threads(threads_before)
+        torch.use_deterministic_algorithms(det_before)
+        torch.utils.deterministic.fill_uninitialized_memory = fill_before
+
+
+def default_model_step(args) -> dict:
+    """The default model's training step (see the module docstring), timed like `bare`."""
+    from components.learn.focal import sigmoid_focal_loss
+    from components.learn.module import ReachabilityModule
+
+    rng = np.random.default_rng(0)
+    n, c = 4 * args.batch, args.in_channels
+    x = rng.normal(size=(n, c, args.height, args.width)).astype(np.float32)
+    mask = rng.random((n, args.height, args.width)) < args.proposal_share
+    x[:, 3][~mask] = -1.0  # theta off the proposals: the encoder's sentinel, which proposal_pixels reads
+    y = ((rng.random(mask.shape) < 0.4) & mask).astype(np.uint8)
+    threads_before, det_before = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    fill_before = torch.utils.deterministic.fill_uninitialized_memory
+    torch.set_num_threads(args.threads)
+    torch.use_deterministic_algorithms(True)
+    torch.utils.deterministic.fill_uninitialized_memory = False
+    try:
+        torch.manual_seed(0)
+        config = {"in_channels": c, "width": args.model_width, "context_channels": 16, "pixel_path": True,
+                  "pixel_hidden": 64, "proposal_pixels": True}
+        module = ReachabilityModule(config, lr=0.01, momentum=0.9, weight_decay=1e-4, alpha=0.25, gamma=2.0,
+                                    targeted=True, channels_last=True)
+        optimizer = module.configure_optimizers()
+        xt, yt, mt = torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(mask)
+        b, times, cpus, flts = args.batch, [], [], []
+        for step in range(args.steps + 2):
+            i = step % (n // b)
+            f0, c0, t0 = faults(), time.process_time(), time.perf_counter()
+            xb = xt[i * b:(i + 1) * b].contiguous(memory_format=torch.channels_last)
+            logits = module.model(xb)[:, 0]
+            loss = sigmoid_focal_loss(logits, yt[i * b:(i + 1) * b].to(logits.dtype), 0.25, 2.0, mask=mt[i * b:(i + 1) * b])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            float(loss.detach())
+            if step >= 2:
+                times.append(time.perf_counter() - t0)
+                cpus.append(time.process_time() - c0)
+                flts.append(faults() - f0)
+        return {"step_s": statistics.median(times), "cpu_s": statistics.median(cpus), "faults": statistics.median(flts)}
     finally:
         torch.set_num_threads(threads_before)
         torch.use_deterministic_algorithms(det_before)
@@ -203,6 +253,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=usable_cores())  # the cores this process may use
     parser.add_argument("--variants", default=",".join(v for v in ALL if v != "bare_compile"))
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--in-channels", type=int, default=28)  # default_model only
+    parser.add_argument("--proposal-share", type=float, default=0.011)  # default_model only
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     x, y, mask = scenes(4 * args.batch, args.height, args.width)
@@ -220,6 +272,7 @@ def main() -> None:
         "lightning_nodet": lambda: lightning(x, y, mask, args, deterministic=False),
         "train_fcn": lambda: via_train_fcn(x, y, mask, args),
         "train_fcn_val": lambda: via_train_fcn(x, y, mask, args, val=scenes(len(x), args.height, args.width, 1)),
+        "default_model": lambda: default_model_step(args),
     }
     print(f"{args.width}x{args.height}, model width {args.model_width}, batch {args.batch}, {args.threads} "
           f"thread(s), torch {torch.__version__}, load {os.getloadavg()[0]:.2f}", flush=True)

@@ -198,7 +198,10 @@ def summarise(manifest_path: Path) -> dict | None:
         "noise": (config.get("noise") or {}).get("name", "none"),
         "planner": (config.get("planner") or {}).get("name"),
         "blank_depth": blank_depth,
-        "image": f"{camera.get('width')}x{camera.get('height')}", "width": (config.get("model") or {}).get("width"),
+        # a per-pixel model has no convolutional body for model.width to size: None, so that it pairs with full
+        # models of any width (its weights do not depend on the setting: seeds come from the data's keys)
+        "image": f"{camera.get('width')}x{camera.get('height')}",
+        "width": None if model.get("arch") == "pixel_mlp" else model.get("width"),
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
         "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
         "training": ", ".join(p for p in (training_settings(config), older_labels(tasks)) if p),
@@ -350,8 +353,13 @@ def replicates_of(row: dict, rows: list[dict]) -> list[dict]:
 def _same_training(a: dict, b: dict) -> bool:
     """Trained alike: the same network width, the same non-default training settings and the same labelled
     scenes (rows without a fingerprint, as in tests, compare on the rest)."""
-    return (a.get("width") == b.get("width") and a.get("training", "") == b.get("training", "")
+    return (_widths_match(a, b) and a.get("training", "") == b.get("training", "")
             and a.get("labels") == b.get("labels"))
+
+
+def _widths_match(a: dict, b: dict) -> bool:
+    """The same network width, where both rows have one (a per-pixel model has none: summarise)."""
+    return a.get("width") is None or b.get("width") is None or a.get("width") == b.get("width")
 
 
 def _model_name(row: dict) -> str:
@@ -556,7 +564,7 @@ def main_table(rows: list[dict]) -> list[str]:
         seed_txt = "n/a" if seed is None else f"{seed[0]:.1f} / {'n/a' if seed[1] is None else f'{seed[1]:.1f}'}"
         lines.append(
             f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | "
-            f"{r['planner']} | {_scene_counts(r)} | {r['image']}, {r['width']}, {r['epochs']} | {m['n_proposals']} | "
+            f"{r['planner']} | {_scene_counts(r)} | {r['image']}, {'-' if r['width'] is None else r['width']}, {r['epochs']} | {m['n_proposals']} | "
             f"{_pct(m['accuracy'])} | {_pct(m['safety'])} | {seed_txt} | {_verdict(r, rows)} | {_pct(m.get('recall'))} | "
             f"{_pct(m.get('auroc'))} | {_pct(m.get('average_precision'))} | "
             f"{_pct((m.get('majority') or {}).get('accuracy'))} | {_pct(r['label_noise'])} |")
@@ -994,7 +1002,7 @@ def protocol_notes(rows: list[dict]) -> list[str]:
         out.append("- tabletop_3dnet is the procedural 33-class stand-in (corpus clutter33) for 3DNet: no real 3DNet "
                    "meshes were used.")
     images = sorted({r["image"] for r in rows})
-    widths = sorted({str(r["width"]) for r in rows})
+    widths = sorted({str(r["width"]) for r in rows if r["width"] is not None})  # per-pixel models have none
     out.append(f"- Images {', '.join(images)} (the seed: 640x480); network width {', '.join(widths)} of VGG16's channels "
                "(the seed: 1.0).")
     trains = sorted({r["scenes"]["train"] for r in rows})

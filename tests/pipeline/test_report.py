@@ -387,3 +387,27 @@ def test_ik_channel_rows_meet_baselines_that_read_the_ik_channels_too():
     assert checks["beats the context-free (1x1 convs) baseline on scene-dependent proposals (90.0 vs 60.0)"] is True
     assert "fails: beats the per-pixel model with the same path channels" in _verdict(path_full, rows)
     assert not any("path channels" in what for what, _ in baseline_checks(full, rows))
+
+
+def test_a_per_pixel_baseline_pairs_with_full_models_of_any_width(tmp_path):
+    import json
+
+    from pipeline.report import find_variant, summarise
+
+    # summarise gives a pixel_mlp run no width (model.width sizes nothing in it); FCN runs keep theirs
+    config = {"name": "varied_tabletop", "model": {"arch": "pixel_mlp", "width": 0.25, "ik_channels": True,
+                                                    "path_channels": True}, "camera": {"width": 160, "height": 120}}
+    manifest = tmp_path / "summarised.json"  # not manifest.json: the suite checks those against the schema
+    manifest.write_text(json.dumps({"config": config, "metrics": {"accuracy": 0.9, "n_proposals": 10}, "tasks": []}))
+    assert summarise(manifest)["width"] is None
+    config["model"] = {"width": 0.125, "pixel_path": True}
+    manifest.write_text(json.dumps({"config": config, "metrics": {"accuracy": 0.9, "n_proposals": 10}, "tasks": []}))
+    assert summarise(manifest)["width"] == 0.125
+
+    narrow = dict(_row("varied_tabletop"), width=0.125)
+    twin = dict(_row("varied_tabletop"), variant="context_free_ik_path", network="context_free_ik_path", width=None)
+    wide_blind = _row("varied_tabletop_blind", blank_depth=True)  # an FCN of width 0.25, depth blanked
+    assert find_variant([narrow, twin, wide_blind], narrow, "context_free_ik_path") is twin
+    assert find_variant([narrow, twin, wide_blind], narrow, "blind") is None  # widths differ: not trained alike
+    narrow_blind = dict(wide_blind, width=0.125)
+    assert find_variant([narrow, twin, wide_blind, narrow_blind], narrow, "blind") is narrow_blind
