@@ -125,9 +125,11 @@ def default_model_step(args) -> dict:
     n, c = 4 * args.batch, args.in_channels
     x = rng.normal(size=(n, c, args.height, args.width)).astype(np.float32)
     mask = rng.random((n, args.height, args.width)) < args.proposal_share
-    x[:, 3][~mask] = -1.0  # theta off the proposals: the encoder's sentinel, which proposal_pixels reads
+    # theta: >= 0 on the proposals, the encoder's sentinel -1 off them (proposal_pixels reads theta >= 0)
+    x[:, 3] = np.where(mask, np.abs(x[:, 3]), -1.0)
     y = ((rng.random(mask.shape) < 0.4) & mask).astype(np.uint8)
     threads_before, det_before = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    warn_before = torch.is_deterministic_algorithms_warn_only_enabled()
     fill_before = torch.utils.deterministic.fill_uninitialized_memory
     torch.set_num_threads(args.threads)
     torch.use_deterministic_algorithms(True)
@@ -158,7 +160,7 @@ def default_model_step(args) -> dict:
         return {"step_s": statistics.median(times), "cpu_s": statistics.median(cpus), "faults": statistics.median(flts)}
     finally:
         torch.set_num_threads(threads_before)
-        torch.use_deterministic_algorithms(det_before)
+        torch.use_deterministic_algorithms(det_before, warn_only=warn_before)
         torch.utils.deterministic.fill_uninitialized_memory = fill_before
 
 

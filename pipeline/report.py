@@ -680,9 +680,11 @@ def spread_table(rows: list[dict]) -> list[str]:
     """Rows trained again from another initialisation and batch order (`+train.replicate=N`): per setting,
     the replicates' accuracies overall and on the scene-dependent subset, and whether the full model's
     lead over its blanked and context-free baselines (same replicate) holds in every one."""
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault(setting_of(r), []).append(r)
+    groups: dict[tuple, dict[int, dict]] = {}
+    for r in rows:  # one row per replicate: per-pixel runs that differ only in model.width (which they do not
+        # read, summarise) are the same training twice, not two replicates
+        groups.setdefault(setting_of(r), {}).setdefault(r.get("replicate", 0), r)
+    groups = {k: list(v.values()) for k, v in groups.items()}
     lines = ["| experiment | model | noise | train scenes, epochs | replicates | accuracy (each; mean, range) | "
              "scene-dependent acc (each) | image gain (each) | context gain, scene-dep. (each) |",
              "|---|---|---|---:|---:|---|---|---|---|"]

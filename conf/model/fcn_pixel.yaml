@@ -2,7 +2,9 @@
 # 1x1 head with a 16-channel context upsampled by the FCN-8s decoder.
 name: fcn_pixel
 arch: vgg16_fcn
-width: 0.25
+# 0.125 of VGG16's channels since session 20 (0.25 before): as accurate as 0.25 on tabletop_mugs (two replicates)
+# and varied_tabletop at 300 and 1,200 scenes, in half the training time (docs/experiments.md, session 20)
+width: 0.125
 pixel_path: true
 context_channels: 16
 pixel_hidden: 64

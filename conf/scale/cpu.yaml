@@ -1,5 +1,5 @@
 # @package _global_
-# Sized for a 2-core CPU machine: reduced resolution and width, fewer scenes.
+# Sized for a 2-core CPU machine: reduced resolution, fewer scenes (and the model files' reduced widths).
 scene:
   n_train: 300
   n_val: 20
@@ -7,10 +7,7 @@ scene:
 camera:
   width: 160
   height: 120
-model:
-  # 0.125 of VGG16's channels since session 20: as accurate as 0.25 on tabletop_mugs (two replicates) and
-  # varied_tabletop at 300 and 1,200 scenes, in half the training time (docs/experiments.md, session 20); the
-  # seed's model (model=vgg16_fcn) was not measured at this width: model.width=0.25 gives the old networks
-  width: 0.125
+# model.width: each model file's own (conf/model: fcn_pixel 0.125 since session 20, the seed's vgg16_fcn 0.25);
+# scale=paper sets 1.0 for every model
 train:
   max_epochs: 20

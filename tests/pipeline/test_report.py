@@ -411,3 +411,13 @@ def test_a_per_pixel_baseline_pairs_with_full_models_of_any_width(tmp_path):
     assert find_variant([narrow, twin, wide_blind], narrow, "blind") is None  # widths differ: not trained alike
     narrow_blind = dict(wide_blind, width=0.125)
     assert find_variant([narrow, twin, wide_blind, narrow_blind], narrow, "blind") is narrow_blind
+
+
+def test_per_pixel_runs_differing_only_in_width_are_not_replicates():
+    from pipeline.report import spread_table
+
+    twin = dict(_row("varied_tabletop"), variant="context_free_ik_path", network="context_free_ik_path", width=None)
+    again = dict(twin, run_dir="another")  # the same training under another model.width: still replicate 0
+    assert len(spread_table([twin, again])) == 2  # header and rule: no setting with two replicates
+    replicate = dict(twin, replicate=1)
+    assert len(spread_table([twin, again, replicate])) == 3  # one row: replicates 0 and 1
