@@ -117,9 +117,15 @@ def bare(x, y, mask, args, deterministic=False, channels_last=False, threads=Non
 
 
 def default_model_step(args) -> dict:
-    """The default model's training step (see the module docstring), timed like `bare`."""
-    from components.learn.focal import sigmoid_focal_loss
+    """The default model's training step (see the module docstring), timed like `bare`: the network that
+    conf/model/fcn_pixel.yaml describes (at --model-width), in ReachabilityModule with its own loss, under
+    train_fcn's torch global state (threads, no fill, restored afterwards) with deterministic algorithms on."""
+    import yaml
+
     from components.learn.module import ReachabilityModule
+    from components.learn.params import TrainParams
+    from components.learn.train import _torch_global_state, model_config_for
+    from pipeline.stages import MODEL_ARCHITECTURE_KEYS
 
     rng = np.random.default_rng(0)
     n, c = 4 * args.batch, args.in_channels
@@ -128,27 +134,21 @@ def default_model_step(args) -> dict:
     # theta: >= 0 on the proposals, the encoder's sentinel -1 off them (proposal_pixels reads theta >= 0)
     x[:, 3] = np.where(mask, np.abs(x[:, 3]), -1.0)
     y = ((rng.random(mask.shape) < 0.4) & mask).astype(np.uint8)
-    threads_before, det_before = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
-    warn_before = torch.is_deterministic_algorithms_warn_only_enabled()
-    fill_before = torch.utils.deterministic.fill_uninitialized_memory
-    torch.set_num_threads(args.threads)
-    torch.use_deterministic_algorithms(True)
-    torch.utils.deterministic.fill_uninitialized_memory = False
-    try:
+    model = yaml.safe_load((ROOT / "conf" / "model" / "fcn_pixel.yaml").read_text())
+    params = TrainParams.from_dict({"width": args.model_width, **{k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}})
+    with _torch_global_state(args.threads):
+        torch.use_deterministic_algorithms(True)  # as Trainer(deterministic=True); restored on leaving
         torch.manual_seed(0)
-        config = {"in_channels": c, "width": args.model_width, "context_channels": 16, "pixel_path": True,
-                  "pixel_hidden": 64, "proposal_pixels": True}
-        module = ReachabilityModule(config, lr=0.01, momentum=0.9, weight_decay=1e-4, alpha=0.25, gamma=2.0,
-                                    targeted=True, channels_last=True)
+        module = ReachabilityModule(model_config_for(params, c), lr=0.01, momentum=0.9, weight_decay=1e-4,
+                                    alpha=0.25, gamma=2.0, targeted=True, channels_last=True)
         optimizer = module.configure_optimizers()
         xt, yt, mt = torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(mask)
         b, times, cpus, flts = args.batch, [], [], []
         for step in range(args.steps + 2):
-            i = step % (n // b)
+            batch = slice((step % (n // b)) * b, (step % (n // b) + 1) * b)
             f0, c0, t0 = faults(), time.process_time(), time.perf_counter()
-            xb = xt[i * b:(i + 1) * b].contiguous(memory_format=torch.channels_last)
-            logits = module.model(xb)[:, 0]
-            loss = sigmoid_focal_loss(logits, yt[i * b:(i + 1) * b].to(logits.dtype), 0.25, 2.0, mask=mt[i * b:(i + 1) * b])
+            logits = module.model(xt[batch].contiguous(memory_format=torch.channels_last))[:, 0]
+            loss = module._loss(logits, yt[batch], mt[batch])
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -157,11 +157,7 @@ def default_model_step(args) -> dict:
                 times.append(time.perf_counter() - t0)
                 cpus.append(time.process_time() - c0)
                 flts.append(faults() - f0)
-        return {"step_s": statistics.median(times), "cpu_s": statistics.median(cpus), "faults": statistics.median(flts)}
-    finally:
-        torch.set_num_threads(threads_before)
-        torch.use_deterministic_algorithms(det_before, warn_only=warn_before)
-        torch.utils.deterministic.fill_uninitialized_memory = fill_before
+    return {"step_s": statistics.median(times), "cpu_s": statistics.median(cpus), "faults": statistics.median(flts)}
 
 
 def _timer():
