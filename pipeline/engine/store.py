@@ -102,15 +102,111 @@ def is_url(root: str | os.PathLike) -> bool:
     return isinstance(root, str) and "://" in root
 
 
+# Zarr v3 data types of the arrays the direct writer handles (little-endian; anything else goes through zarr)
+_ZARR_TYPES = {np.dtype(t): t for t in ("bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32",
+                                        "uint64", "float16", "float32", "float64")}
+_NUMPY_TYPES = {name: dtype for dtype, name in _ZARR_TYPES.items()}
+_ZSTD = {"name": "zstd", "configuration": {"level": 0, "checksum": False}}
+
+
+def _direct_dtype(array: np.ndarray) -> bool:
+    # 0-d arrays too go to zarr (whose create_array refuses them, as before)
+    return array.ndim > 0 and array.dtype in _ZARR_TYPES
+
+
+def _array_metadata(shape: tuple[int, ...], dtype: np.dtype, dims) -> dict[str, Any]:
+    """zarr.json of an array stored as one chunk (bytes + zstd level 0), as zarr 3 writes it."""
+    kind = dtype.kind
+    serializer = {"name": "bytes"} if dtype.itemsize == 1 else {"name": "bytes", "configuration": {"endian": "little"}}
+    return {"shape": list(shape), "data_type": _ZARR_TYPES[dtype],
+            "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": [max(1, s) for s in shape]}},
+            "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
+            "fill_value": False if kind == "b" else (0.0 if kind == "f" else 0),
+            "codecs": [serializer, dict(_ZSTD, configuration=dict(_ZSTD["configuration"]))],
+            "attributes": {}, "dimension_names": list(dims), "zarr_format": 3, "node_type": "array",
+            "storage_transformers": []}
+
+
+def _chunk_name(ndim: int) -> str:
+    return "/".join(["c"] + ["0"] * ndim)
+
+
+def _is_fill(array: np.ndarray) -> bool:
+    """zarr's test for a chunk it does not write (write_empty_chunks=False): every element equals the fill value,
+    bit for bit for floats (so -0.0 is written)."""
+    return not np.ascontiguousarray(array).view(np.uint8).any()
+
+
+def _dumps(value: Any) -> bytes:
+    return json.dumps(value, indent=2, allow_nan=True).encode()
+
+
 def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
-    """The artifact's bytes, written into a local folder (the same for local and remote stores)."""
-    group = zarr.open_group(store=path, mode="w", zarr_format=3)
-    checksums = {}
-    folders_made = {"": group}  # each sub-group opened once (require_group is a metadata round trip)
+    """The artifact's bytes, written into a local folder (the same for local and remote stores).
+
+    The files are those zarr 3 writes for the same calls (tests/pipeline/engine/test_store.py compares them
+    byte for byte), written directly: through zarr's API each array costs several milliseconds of event-loop
+    hand-offs and metadata objects (~80 ms for a scene artifact of 11 arrays, ~0.18 s of a scene's label
+    tasks), here well under one. An artifact with an array of another dtype or byte order is written by zarr."""
+    arrays, checksums = {}, {}
     for name in sorted(output.arrays):
         array = np.asarray(output.arrays[name])
         if array.dtype == object:
             raise TypeError(f"array {name!r} has dtype object: only plain numeric arrays are stored (no pickle)")
+        if array.dtype != array.dtype.newbyteorder("<"):  # stored little-endian: the checksum is of what a reader gets back
+            array = array.astype(array.dtype.newbyteorder("<"))
+        dims = tuple(output.dims.get(name) or (f"{name.split('/')[-1]}_dim{i}" for i in range(array.ndim)))
+        if len(dims) != array.ndim:
+            raise ValueError(f"array {name!r} has {array.ndim} dimensions but {len(dims)} names {dims}")
+        arrays[name] = (array, dims)
+        checksums[name] = array_checksum(array)
+    all_attrs = dict(attrs)
+    all_attrs.update(output.attrs)
+    all_attrs["store_format"] = STORE_FORMAT
+    all_attrs["checksums"] = checksums
+    # Attributes are plain JSON: round-trip now so a non-serialisable value fails before anything is written
+    all_attrs = json.loads(json.dumps(all_attrs, allow_nan=False))
+    if all(_direct_dtype(array) for array, _ in arrays.values()):
+        _write_group_direct(path, arrays, all_attrs)
+    else:
+        _write_group_zarr(path, arrays, all_attrs)
+
+
+def _write_group_direct(path: str, arrays: dict[str, tuple[np.ndarray, tuple]], attrs: dict[str, Any]) -> None:
+    import numcodecs
+
+    zstd = numcodecs.Zstd(level=0, checksum=False)
+    root = Path(path)
+    root.mkdir(parents=True, exist_ok=True)  # a remote store passes an empty temp folder
+    group_meta = {"attributes": {}, "zarr_format": 3, "node_type": "group"}
+    consolidated = {}
+    for name, (array, dims) in arrays.items():
+        parts = name.split("/")
+        for depth in range(1, len(parts)):
+            folder = "/".join(parts[:depth])
+            if folder not in consolidated:
+                (root / folder).mkdir(exist_ok=True)
+                (root / folder / "zarr.json").write_bytes(_dumps(group_meta))
+                consolidated[folder] = {"attributes": {}, "zarr_format": 3, "consolidated_metadata": {
+                    "kind": "inline", "must_understand": False, "metadata": {}}, "node_type": "group"}
+        meta = _array_metadata(array.shape, array.dtype, dims)
+        (root / name).mkdir()
+        (root / name / "zarr.json").write_bytes(_dumps(meta))
+        if array.size and not _is_fill(array):
+            chunk = root / name / _chunk_name(array.ndim)
+            chunk.parent.mkdir(parents=True, exist_ok=True)
+            chunk.write_bytes(zstd.encode(np.ascontiguousarray(array).tobytes()))
+        consolidated[name] = meta
+    ordered = {name: consolidated[name] for name in sorted(consolidated, key=lambda n: (n.count("/"), n))}
+    (root / "zarr.json").write_bytes(_dumps({"attributes": attrs, "zarr_format": 3, "consolidated_metadata": {
+        "kind": "inline", "must_understand": False, "metadata": ordered}, "node_type": "group"}))
+
+
+def _write_group_zarr(path: str, arrays: dict[str, tuple[np.ndarray, tuple]], all_attrs: dict[str, Any]) -> None:
+    """The same artifact through zarr's own API (arrays of dtypes the direct writer does not handle)."""
+    group = zarr.open_group(store=path, mode="w", zarr_format=3)
+    folders_made = {"": group}  # each sub-group opened once (require_group is a metadata round trip)
+    for name, (array, dims) in arrays.items():
         *folders, leaf = name.split("/")
         parent = group
         for depth, folder in enumerate(folders, start=1):
@@ -119,23 +215,65 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
                 folders_made[path_so_far] = parent.require_group(folder)
             parent = folders_made[path_so_far]
         chunks = tuple(max(1, s) for s in array.shape) if array.ndim else ()
-        dims = tuple(output.dims.get(name) or (f"{leaf}_dim{i}" for i in range(array.ndim)))
-        if len(dims) != array.ndim:
-            raise ValueError(f"array {name!r} has {array.ndim} dimensions but {len(dims)} names {dims}")
         # data= creates and fills the array in one call (the same bytes as create, then assign)
         parent.create_array(leaf, data=array, chunks=chunks or None, fill_value=None, dimension_names=dims)
-        checksums[name] = array_checksum(array)
-    all_attrs = dict(attrs)
-    all_attrs.update(output.attrs)
-    all_attrs["store_format"] = STORE_FORMAT
-    all_attrs["checksums"] = checksums
-    # Attributes are plain JSON: round-trip now so a non-serialisable value fails before the rename.
     # One metadata write: `group.attrs.update` rewrites zarr.json once per key (~1.5 ms each, ~20 ms an
     # artifact); update_attributes writes it once, with the same bytes.
-    group.update_attributes(json.loads(json.dumps(all_attrs, allow_nan=False)))
+    group.update_attributes(all_attrs)
     # Every array's metadata in the group's zarr.json too: one read opens an artifact on an object store
     # (xarray.open_zarr, zarr.open_group). Zarr 3 warns that consolidation is not in its spec yet.
     zarr.consolidate_metadata(path, zarr_format=3)
+
+
+def _direct_form(meta: Any) -> np.dtype | None:
+    """The dtype of an array whose metadata is the direct writer's form (_array_metadata), else None."""
+    if not isinstance(meta, dict) or meta.get("node_type") != "array":
+        return None
+    dtype, shape, dims = _NUMPY_TYPES.get(meta.get("data_type")), meta.get("shape"), meta.get("dimension_names")
+    if dtype is None or not isinstance(shape, list) or not shape or \
+            not all(isinstance(n, int) and n >= 0 for n in shape) or not isinstance(dims, list):
+        return None
+    return dtype if meta == _array_metadata(tuple(shape), dtype, dims) else None
+
+
+class _DirectReader:
+    """A local artifact read without zarr's API: attributes and array metadata from the group's zarr.json
+    (consolidated, as zarr reads them), and each array in the direct writer's form (one chunk, bytes + zstd,
+    the default fill value) from its chunk file; an array in any other form is read through zarr. ~0.2 ms an
+    array against ~2 ms through zarr's event loop."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        meta = json.loads((path / "zarr.json").read_bytes())
+        if meta.get("node_type") != "group" or meta.get("zarr_format") != 3:
+            raise ValueError("not a Zarr v3 group")
+        self.attrs = meta["attributes"]
+        consolidated = meta.get("consolidated_metadata") or {}
+        self._members = consolidated.get("metadata") or {}
+        self._zarr = None
+
+    def read(self, name: str) -> np.ndarray:
+        meta = self._members.get(name)
+        dtype = _direct_form(meta)
+        if dtype is None:
+            if self._zarr is None:
+                self._zarr = zarr.open_group(store=str(self.path), mode="r", zarr_format=3)
+            return np.asarray(self._zarr[name][...])
+        shape = tuple(meta["shape"])
+        chunk = self.path / name / _chunk_name(len(shape))
+        try:
+            data = chunk.read_bytes() if all(shape) else None
+        except FileNotFoundError:
+            data = None
+        if data is None:
+            return np.zeros(shape, dtype)  # the fill value: zarr writes no chunk that holds only it
+        import numcodecs
+
+        raw = numcodecs.Zstd().decode(data)
+        if len(raw) != int(np.prod(shape)) * dtype.itemsize:
+            raise ValueError(f"chunk {chunk} holds {len(raw)} bytes, not {int(np.prod(shape)) * dtype.itemsize}")
+        # bytearray: a writable array, as zarr returns
+        return np.frombuffer(bytearray(raw), dtype.newbyteorder("<")).reshape(shape).astype(dtype, copy=False)
 
 
 class LocalFiles:
@@ -476,8 +614,12 @@ class Store:
         if not self.exists(stage, key):
             raise StoreError(f"artifact {stage}/{key} is not in the store {self.root}")
         try:
-            group = self.files.open_group(stage, key)
-            attrs = dict(group.attrs)
+            if isinstance(self.files, LocalFiles):
+                reader = _DirectReader(self.files.root / stage / key)
+                attrs, read = dict(reader.attrs), reader.read
+            else:
+                group = self.files.open_group(stage, key)
+                attrs, read = dict(group.attrs), lambda name: np.asarray(group[name][...])
         except Exception as err:
             raise CorruptArtifact(f"artifact {path} is unreadable ({type(err).__name__}: {err})") from err
         if attrs.get("store_format") != STORE_FORMAT:
@@ -495,7 +637,7 @@ class Store:
             if cached is not None:  # verified when it was first read; artifacts never change under a key
                 return cached
             try:
-                array = np.asarray(group[name][...])
+                array = read(name)
             except Exception as err:  # zarr/codec errors on bad bytes take many types
                 raise CorruptArtifact(f"artifact {path}: array {name!r} is unreadable "
                                       f"({type(err).__name__}: {err})") from err

@@ -270,3 +270,77 @@ def test_work_lock_lets_one_run_at_a_time_use_a_keys_work_dir(tmp_path):
     assert order == ["first done", "second in"]
     with store.work_lock("train", "other"):  # other keys do not wait
         pass
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    """Every file (and folder, as None) under root by relative path."""
+    out = {}
+    for folder, dirs, files in os.walk(root):
+        for name in dirs:
+            out[os.path.relpath(os.path.join(folder, name), root) + "/"] = None
+        for name in files:
+            path = os.path.join(folder, name)
+            out[os.path.relpath(path, root)] = Path(path).read_bytes()
+    return out
+
+
+def test_direct_writer_writes_the_bytes_zarr_writes(tmp_path):
+    """The store writes artifacts without zarr's API (pipeline.engine.store._write_group_direct): same files, same
+    bytes as zarr 3's own calls, for every dtype it takes, empty, all-fill and -0.0 arrays, nested groups."""
+    from pipeline.engine.store import _DirectReader, _write_group_direct, _write_group_zarr
+
+    rng = np.random.default_rng(0)
+    arrays = {}
+    for dtype in ("bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64", "float16",
+                  "float32", "float64"):
+        values = rng.normal(size=(3, 4)) * 50
+        arrays[f"{dtype}/full"] = (values > 0) if dtype == "bool" else values.astype(dtype)
+        arrays[f"{dtype}/zeros"] = np.zeros((5,), dtype)  # all fill: no chunk file
+        arrays[f"{dtype}/one"] = np.ones((1,), dtype)
+        arrays[f"{dtype}/empty"] = np.zeros((0, 3), dtype)
+    arrays["float32/negative_zero"] = np.array([-0.0, 0.0], np.float32)  # -0.0 is not the fill value, bitwise
+    arrays["float64/nan"] = np.array([np.nan, 1.0])
+    arrays["deep/a/b/c"] = np.arange(24, dtype=np.int32).reshape(2, 3, 4)
+    arrays["top"] = np.arange(3.0)
+    prepared = {name: (array, tuple(f"{name.split('/')[-1]}_dim{i}" for i in range(array.ndim)))
+                for name, array in sorted(arrays.items())}
+    attrs = {"stage": "x", "nested": {"b": [1, 2.5, None], "a": "text"}, "checksums": {}}
+    _write_group_zarr(str(tmp_path / "zarr"), prepared, attrs)
+    _write_group_direct(str(tmp_path / "direct"), prepared, attrs)
+    expected, written = _tree(tmp_path / "zarr"), _tree(tmp_path / "direct")
+    assert sorted(written) == sorted(expected)
+    assert [name for name in expected if written[name] != expected[name]] == []
+    group = zarr.open_group(str(tmp_path / "direct"), mode="r")  # zarr reads it back, values and all
+    reader = _DirectReader(tmp_path / "zarr")  # and the store's own reader reads zarr's files
+    assert reader.attrs == attrs
+    for name, array in arrays.items():
+        for back in (group[name][...], reader.read(name)):
+            np.testing.assert_array_equal(back, array)
+            assert back.dtype == array.dtype and back.shape == array.shape and back.flags.writeable
+
+
+def test_direct_reader_falls_back_to_zarr_and_refuses_bad_chunks(tmp_path):
+    from pipeline.engine.store import CorruptArtifact, _DirectReader
+
+    # an array in a form the direct writer never makes (two chunks): read through zarr
+    group = zarr.open_group(str(tmp_path / "g"), mode="w", zarr_format=3)
+    group.create_array("two_chunks", data=np.arange(10, dtype=np.int16), chunks=(5,))
+    zarr.consolidate_metadata(str(tmp_path / "g"), zarr_format=3)
+    np.testing.assert_array_equal(_DirectReader(tmp_path / "g").read("two_chunks"), np.arange(10, dtype=np.int16))
+    store = Store(tmp_path / "s")
+    store.prepare()
+    store.write("scene", "k", StageOutput({"a": np.arange(50, dtype=np.float64)}, {}), {})
+    chunk = store.path("scene", "k") / "a" / "c" / "0"
+    chunk.write_bytes(chunk.read_bytes()[:-7])  # truncated
+    with pytest.raises(CorruptArtifact, match="'a' is unreadable"):
+        store.open("scene", "k")["a"]
+
+
+def test_arrays_of_other_dtypes_go_through_zarr_and_big_endian_arrays_verify(tmp_path):
+    store = Store(tmp_path / "s")
+    store.prepare()
+    big_endian = np.arange(4, dtype=">i4")
+    store.write("scene", "k", StageOutput({"b": big_endian, "c": np.ones(2, np.complex64)}, {}), {})
+    view = store.open("scene", "k")
+    np.testing.assert_array_equal(view["b"], big_endian)
+    np.testing.assert_array_equal(view["c"], np.ones(2, np.complex64))
