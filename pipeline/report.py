@@ -145,7 +145,7 @@ def training_settings(config: dict) -> str:
     from pipeline.stages import PATH_CHANNEL_KEYS
 
     if model.get("path_channels"):
-        from components.learn.path_channels import PathChannelParams
+        from components.learn.path_params import PathChannelParams
 
         params_defaults = PathChannelParams()
         for key, field in PATH_CHANNEL_KEYS.items():

@@ -182,7 +182,7 @@ def _learn_schemas():
 
 def _root_schema() -> type:
     from components.grasps.params import GraspParams
-    from components.robot.ik import IKParams
+    from components.robot.ik_params import IKParams
 
     model, loss, train = _learn_schemas()
     nodes = {"store": StoreSchema, "scene": SceneSchema, "grasps": params_schema(GraspParams, "GraspsSchema"),
@@ -296,9 +296,8 @@ class NamedSchema:
 
 
 def _option_schemas() -> dict[str, dict[str, type]]:
-    from components.collision.fast import FastParams
-    from components.planning.depth import DepthSnapParams
-    from components.planning.snap import SnapParams
+    from components.collision.fast_params import FastParams
+    from components.planning.params import DepthSnapParams, SnapParams
     from components.render.noise import DexnetParams, KinectParams
 
     named = (("name", str),)

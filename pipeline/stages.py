@@ -107,7 +107,9 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
 
 
 _LABEL_IMPORTS = ("torch", "trimesh", "fcl", "scipy.spatial", "pytorch_kinematics", "components.robot.model",
-                  "components.robot.ik", "components.collision.fast", "components.planning")
+                  "components.robot.ik", "components.collision.fast", "components.planning.snap",
+                  "components.planning.multi", "components.planning.depth", "components.planning.prune",
+                  "components.planning.noise", "components.planning.registry")
 
 
 @register("scene", "2", reads=("environment", "corpus", "robot", "camera", "scene.n_objects", "seed"),
@@ -148,7 +150,7 @@ def scene_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, attrs)
 
 
-@register("grasps", "1", reads=("grasps",), inputs=("scene",), imports=("components.grasps",),
+@register("grasps", "1", reads=("grasps",), inputs=("scene",), imports=("components.grasps.sampler",),
           dims={"uv": ("proposal", "uv_axis"), "point": ("proposal", "xyz"), "normal": ("proposal", "xyz"),
                 "pose": ("proposal", "row", "col"), "*": PROPOSAL})
 def grasps_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
@@ -481,7 +483,7 @@ PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint", "
 def path_channel_params(model: dict):
     """The PathChannelParams of a model subtree with `model.path_channels`, or None without; bad settings raise
     naming the key."""
-    from components.learn.path_channels import FOOTPRINT_MODES, PathChannelParams
+    from components.learn.path_params import FOOTPRINT_MODES, PathChannelParams
 
     defaults = PathChannelParams()
     samples, footprint, clearance = (model.get(key, getattr(defaults, field)) for key, field in PATH_CHANNEL_KEYS.items())
@@ -695,7 +697,7 @@ def evaluate_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.evaluate.breakdown import proposal_breakdown
     from components.evaluate.metrics import binary_metrics
     from components.evaluate.ranking import accuracy_threshold, auroc, average_precision, calibrate_threshold
-    from components.learn.path_channels import PathChannelParams
+    from components.learn.path_params import PathChannelParams
     from components.learn.train import load_state_dict_bytes, predict_proba
 
     cfg = params["evaluate"]

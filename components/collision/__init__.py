@@ -1,5 +1,8 @@
-"""Exact collision checks with python-fcl: robot links (convex hulls) vs environment meshes, and self-collision."""
-from components.collision.checker import CheckStats, CollisionChecker, RobotCollisionChecker
-from components.collision.self_collision import SelfCollisionPairs, compute_self_collision_pairs
+"""Exact collision checks with python-fcl: robot links (convex hulls) vs environment meshes, and self-collision.
+Exports load on first use (components/lazy.py)."""
+from components.lazy import lazy_exports
 
-__all__ = ["CheckStats", "CollisionChecker", "RobotCollisionChecker", "SelfCollisionPairs", "compute_self_collision_pairs"]
+_EXPORTS = {"CheckStats": "checker", "CollisionChecker": "checker", "RobotCollisionChecker": "checker",
+            "SelfCollisionPairs": "self_collision", "compute_self_collision_pairs": "self_collision"}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = list(_EXPORTS)

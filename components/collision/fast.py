@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -30,40 +30,13 @@ from components.collision.checker import CheckStats, PathBatch, PerThreadStats, 
 from components.collision.sdf import SceneDistanceField, SDFParams
 from components.collision.spheres import fit_link_spheres, link_fit_params
 from components.disk_cache import load_arrays, store_arrays
-from components.params import params_from_dict
+from components.collision.fast_params import FastParams  # noqa: F401  (re-exported)
 from components.robot.model import RobotModel
 from components.resources import RESOURCES
 
 _PAD_RADIUS = -1e3  # padding spheres: always clear
 _TABLES = RESOURCES.memo("pair-tables")  # joint-space self-pair tables, per robot and parameters (and on disk)
 _TABLE_KIND = "pair-tables-v1"
-
-
-@dataclass(frozen=True)
-class FastParams:
-    protrusion: float = 0.02  # metres a link's spheres may reach outside its hull (at most)
-    protrusion_fraction: float = 0.3  # ... and at most this fraction of the link's smallest extent
-    sphere_spacing: float = 0.004  # verification grid of the sphere fit (finer on thin links)
-    sdf_spacing: float = 0.015  # distance grid spacing (speed only: the exact checker decides every label)
-    sdf_pad: float = 0.1
-    sdf_band: float = 0.05
-    sample_edge: float = 0.005
-    margin: float = 1e-4
-    chunk: int = 32768  # configurations per broad-phase batch (bounds memory)
-    pair_table_step: float = 0.05  # radians between the nodes of the joint-space self-pair tables (0: none)
-    prune_broad_phase: int = 0  # 1: spheres in front of FCL for the gripper at grasp poses too; 0 (default):
-    # exact there (the open gripper straddles the object: ~70% of poses go to FCL anyway, the spheres cost more)
-
-    @classmethod
-    def from_dict(cls, values: dict | None) -> "FastParams":
-        params = params_from_dict(cls, values, "collision")
-        if (min(params.protrusion, params.sphere_spacing, params.sdf_spacing, params.sample_edge) <= 0 or params.margin < 0
-                or params.chunk < 1 or params.pair_table_step < 0):
-            raise ValueError(f"collision=fast params must be positive: {params}")
-        return params
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass

@@ -1,5 +1,6 @@
-"""Grasp proposals on object pixels (the `grasps` artifact)."""
-from components.grasps.params import GraspParams
-from components.grasps.sampler import GraspProposals, propose_grasps
+"""Grasp proposals on object pixels (the `grasps` artifact). Exports load on first use (components/lazy.py)."""
+from components.lazy import lazy_exports
 
-__all__ = ["GraspParams", "GraspProposals", "propose_grasps"]
+_EXPORTS = {"GraspParams": "params", "GraspProposals": "sampler", "propose_grasps": "sampler"}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = list(_EXPORTS)

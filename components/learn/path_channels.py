@@ -31,41 +31,12 @@ the depth image, the camera, the robot and the IK solution go in: what the predi
 no meshes and no planner. A blanked depth image gives every solved proposal gap 1, shell 0."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 
-
-@dataclass(frozen=True)
-class PathChannelParams:
-    samples: int = 8  # configurations along the path (start excluded, goal included)
-    segments: int = 4  # path parts with their own channels (samples must be a multiple)
-    clip: float = 0.2  # metres: gaps beyond +-clip are clipped
-    shell_depth: float = 0.05  # metres behind a visible surface counted as its solid shell
-    footprint: str = "none"  # none | all | arm: which spheres read the nearest surface over their image footprint
-    clearance: bool = False  # a third group: each quarter's smallest 3D clearance from the visible surfaces' voxels
-    clearance_voxel: float = 0.01  # metres
-    clearance_thickness: float = 0.03  # metres of occupied space behind each visible surface
-
-    def __post_init__(self):
-        if self.samples < 1 or self.segments < 1 or self.samples % self.segments:
-            raise ValueError(f"path channels: samples ({self.samples}) must be a positive multiple of segments "
-                             f"({self.segments})")
-        if self.clip <= 0 or self.shell_depth <= 0:
-            raise ValueError(f"path channels: clip and shell_depth must be positive, got {self.clip}, {self.shell_depth}")
-        if self.clearance_voxel <= 0 or self.clearance_thickness < 0:
-            raise ValueError(f"path channels: clearance_voxel must be positive and clearance_thickness >= 0, got "
-                             f"{self.clearance_voxel}, {self.clearance_thickness}")
-        if self.footprint not in FOOTPRINT_MODES:
-            raise ValueError(f"path channels: footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {self.footprint!r}")
-
-    @property
-    def n_channels(self) -> int:
-        return (3 if self.clearance else 2) * self.segments
+from components.learn.path_params import FOOTPRINT_MODES, PathChannelParams  # noqa: F401  (re-exported)
 
 
-FOOTPRINT_MODES = ("none", "all", "arm")
 # half-widths (pixels) of the min-pooled depth images the footprint gap reads: a sphere reads the first one at
 # least as wide as its projected radius (conservative: never narrower than the sphere)
 FOOTPRINT_HALF_WIDTHS = (0, 1, 2, 3, 4, 6, 8, 11, 16, 23, 32, 45, 64)

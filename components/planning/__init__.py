@@ -1,12 +1,12 @@
 """Label planners: gripper pruning, snap (straight joint-space line), the multi-solution planners
-ik_any_free and snap_multi, depth_snap (from the depth image alone) and the label-noise measure."""
-from components.planning.depth import DepthOccupancy, DepthRobot, DepthSnapParams, depth_snap_plan_check
-from components.planning.multi import candidate_solutions, ik_any_free_plan_check, snap_multi_plan_check
-from components.planning.noise import label_noise
-from components.planning.prune import prune_gripper
-from components.planning.registry import PLANNER_SPECS, PLANNERS, PlannerSpec, label_params, planner_spec
-from components.planning.snap import PlanCheckResult, SnapParams, snap_plan_check
+ik_any_free and snap_multi, depth_snap (from the depth image alone) and the label-noise measure. Exports load on
+first use (components/lazy.py)."""
+from components.lazy import lazy_exports
 
-__all__ = ["PLANNERS", "PLANNER_SPECS", "PlannerSpec", "label_params", "planner_spec", "DepthOccupancy", "DepthRobot", "DepthSnapParams", "PlanCheckResult", "SnapParams",
-           "candidate_solutions", "depth_snap_plan_check", "ik_any_free_plan_check", "label_noise", "prune_gripper",
-           "snap_multi_plan_check", "snap_plan_check"]
+_EXPORTS = {"DepthOccupancy": "depth", "DepthRobot": "depth", "DepthSnapParams": "params",
+            "depth_snap_plan_check": "depth", "candidate_solutions": "multi", "ik_any_free_plan_check": "multi",
+            "snap_multi_plan_check": "multi", "label_noise": "noise", "prune_gripper": "prune",
+            "PLANNER_SPECS": "registry", "PLANNERS": "registry", "PlannerSpec": "registry", "label_params": "registry",
+            "planner_spec": "registry", "PlanCheckResult": "snap", "SnapParams": "params", "snap_plan_check": "snap"}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = list(_EXPORTS)

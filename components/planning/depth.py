@@ -18,33 +18,13 @@ at the goal configuration touch the occupancy, 3 any link along the path (or sel
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 
-from components.params import params_from_dict
+from components.planning.params import DepthSnapParams  # noqa: F401  (re-exported)
 from components.planning.snap import (GRIPPER_IN_COLLISION, NO_IK, PATH_IN_COLLISION, REACHABLE, PlanCheckResult,
                                       linear_waypoints, waypoint_counts)
-
-
-@dataclass(frozen=True)
-class DepthSnapParams:
-    max_joint_step: float = 0.05
-    thickness: float = 0.03  # metres of occupied space behind each visible surface
-    voxel: float = 0.005
-    pad: float = 0.1
-    chunk_waypoints: int = 65536
-
-    @classmethod
-    def from_dict(cls, values: dict | None) -> "DepthSnapParams":
-        params = params_from_dict(cls, values, "planner")
-        if min(params.max_joint_step, params.voxel, params.chunk_waypoints) <= 0 or params.thickness < 0 or params.pad < 0:
-            raise ValueError(f"depth_snap params must be positive: {params}")
-        return params
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 def back_project(depth: np.ndarray, camera) -> np.ndarray:

@@ -8,38 +8,15 @@ included, so no joint moves more than max_joint_step between waypoints.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from components.collision.checker import RobotCollisionChecker
-from components.params import params_from_dict
+from components.planning.params import SnapParams  # noqa: F401  (re-exported)
 
 NO_IK, GRIPPER_IN_COLLISION, PATH_IN_COLLISION, REACHABLE = 1, 2, 3, 0
-
-
-@dataclass(frozen=True)
-class SnapParams:
-    max_joint_step: float = 0.05  # radians between consecutive waypoints, per joint
-    chunk_waypoints: int = 65536  # waypoints expanded at once (bounds memory)
-    # "reachable" proven between the waypoints too (components/collision/continuous.py); a path that cannot be
-    # proven within continuous_max_depth bisections of a waypoint step is labelled a path collision
-    continuous: bool = True
-    continuous_sphere_depth: int = 0
-    continuous_max_depth: int = 8
-
-    @classmethod
-    def from_dict(cls, values: dict | None) -> "SnapParams":
-        params = params_from_dict(cls, values, "planner", ignore=())
-        if not params.max_joint_step > 0 or params.chunk_waypoints < 1:
-            raise ValueError(f"snap params: max_joint_step must be > 0 and chunk_waypoints >= 1, got {params}")
-        if not 0 <= params.continuous_sphere_depth <= params.continuous_max_depth:
-            raise ValueError(f"snap params: need 0 <= continuous_sphere_depth <= continuous_max_depth, got {params}")
-        return params
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass

@@ -54,3 +54,17 @@ def test_keys_added_on_the_command_line_are_typed_too():
 
     with pytest.raises(ConfigCompositionException):
         compose_config(["+train.patience=soon", "store.root=/tmp/unused"])
+
+
+def test_composing_the_config_imports_no_torch():
+    """The config schema reads the params dataclasses from torch-free modules (components/lazy.py, *_params.py): a
+    fully cached run or a refused config does not pay torch's ~2 s import."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from pipeline.schema import compose_config; "
+            "config = compose_config(['+experiment=tabletop_mugs', 'planner=snap', 'collision=fast', 'store.root=/tmp/s']); "
+            "from pipeline.stages import path_channel_params; path_channel_params(config['model']); "
+            "print(sorted(m for m in ('torch', 'trimesh', 'fcl') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
