@@ -477,7 +477,7 @@ def notes(rows: list[dict]) -> list[str]:
                    f"{_pct(r['metrics'].get('auroc'))}). The blanked model still sees the proposal channels (pixel "
                    "position, normal, theta, sigma).")
     for r in rows:
-        if not r["experiment"].endswith("_untargeted"):
+        if not r["experiment"].endswith("_untargeted") or _is_baseline(r):  # the two losses of the full model
             continue
         targeted = _find(rows, r["experiment"].removesuffix("_untargeted"), r["noise"])
         if targeted is None:

@@ -34,6 +34,8 @@ def test_notes_explain_rows_below_the_seed_and_compare_baselines():
     assert "Does the image matter?" in text and "+1.0 points" in text
     assert "88.0 vs 59.0 accuracy" in text
     assert "above the majority class" not in text  # 85 vs 60: far above
+    untargeted_blind = _row("tabletop_mugs_untargeted", accuracy=0.51, safety=None, blank_depth=True)
+    assert "vs 51.0 accuracy" not in "\n".join(notes(rows + [untargeted_blind]))  # the losses of full models only
     close = "\n".join(notes([_row("tabletop_3dnet", accuracy=0.62, safety=0.7)]))
     assert ("tabletop_3dnet, VGG16-FCN + pixel path, noise=none, 300 training scenes: only 2.0 points above the "
             "majority class") in close
