@@ -283,8 +283,8 @@ def _dependent(row: dict | None) -> dict | None:
 def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]]:
     """What a verdict needs beyond the seed's figures, each (what, holds; None = not measured): the full
     model beats its context-free and its blanked baseline (and, for a path-channel model, the per-pixel model
-    with the same path channels) on the scene-dependent proposals and clears the majority class by
-    MAJORITY_MARGIN points."""
+    with the same path channels) on the scene-dependent proposals by more than TWIN_LEVEL points (the
+    replicates' spread) and clears the majority class by MAJORITY_MARGIN points."""
     mine = _dependent(row)
     rivals = [(f"the {VARIANT_NAMES[variant]} baseline", _baseline_variant(row, variant)) for variant in BASELINES]
     twin = PATH_TWIN_OF.get(row.get("network", row.get("variant")))
@@ -298,8 +298,9 @@ def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]
         if mine is None or theirs is None or mine.get("accuracy") is None or theirs.get("accuracy") is None:
             checks.append((what + (" (no such run)" if other is None else " (no scene-dependent proposals)"), None))
         else:
-            checks.append((what + f" ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])})",
-                           mine["accuracy"] > theirs["accuracy"]))
+            # a lead within the replicates' spread is no finding: it must exceed TWIN_LEVEL points
+            checks.append((what + f" by > {TWIN_LEVEL} points ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])})",
+                           100 * (mine["accuracy"] - theirs["accuracy"]) > TWIN_LEVEL))
     majority = (row["metrics"].get("majority") or {}).get("accuracy")
     if majority is None:
         checks.append(("clears the majority class", None))
@@ -1033,7 +1034,9 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
         lines += ["Produced with:", "", "```bash", *commands, "```", ""]
     lines += main_table(rows)
     lines += ["", f"A verdict \"beats the seed\" stands only where the full model also beats its context-free and its "
-              f"depth-blanked baseline on the scene-dependent test proposals and clears the majority class by "
+              f"depth-blanked baseline (and a path-channel model its per-pixel twin with the same path channels) on "
+              f"the scene-dependent test proposals by more than {TWIN_LEVEL} points (the replicates' spread) and "
+              f"clears the majority class by "
               f"{MAJORITY_MARGIN:.0f} points, in every replicate of the setting where there are several "
               f"(`+train.replicate`); otherwise the verdict says which of these fails or was not measured. A verdict "
               f"of a single run can flip in a replicate: see the run-to-run spread below. "

@@ -385,9 +385,16 @@ def test_ik_channel_rows_meet_baselines_that_read_the_ik_channels_too():
     for row, accuracy in ((path_full, 0.9), (cf, 0.6), (path_blind, 0.7), (path_cf, 0.92)):
         row["metrics"]["scene_dependent"] = {"accuracy": accuracy, "n_proposals": 500, "share": 0.3}
     checks = dict(baseline_checks(path_full, rows))
-    assert checks["beats the per-pixel model with the same path channels on scene-dependent proposals (90.0 vs 92.0)"] is False
-    assert checks["beats the context-free (1x1 convs) baseline on scene-dependent proposals (90.0 vs 60.0)"] is True
+    assert checks["beats the per-pixel model with the same path channels on scene-dependent proposals by > 0.5 points "
+                  "(90.0 vs 92.0)"] is False
+    assert checks["beats the context-free (1x1 convs) baseline on scene-dependent proposals by > 0.5 points "
+                  "(90.0 vs 60.0)"] is True
     assert "fails: beats the per-pixel model with the same path channels" in _verdict(path_full, rows)
+    path_cf["metrics"]["scene_dependent"]["accuracy"] = 0.897  # a lead of 0.3 points: within the replicates' spread
+    assert dict(baseline_checks(path_full, rows))["beats the per-pixel model with the same path channels on "
+                                                  "scene-dependent proposals by > 0.5 points (90.0 vs 89.7)"] is False
+    path_cf["metrics"]["scene_dependent"]["accuracy"] = 0.89
+    assert "fails" not in _verdict(path_full, rows)
     assert not any("path channels" in what for what, _ in baseline_checks(full, rows))
 
 
