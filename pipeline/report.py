@@ -300,7 +300,7 @@ def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]
         else:
             # a lead within the replicates' spread is no finding: it must exceed TWIN_LEVEL points
             checks.append((what + f" by > {TWIN_LEVEL} points ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])})",
-                           100 * (mine["accuracy"] - theirs["accuracy"]) > TWIN_LEVEL))
+                           round(100 * (mine["accuracy"] - theirs["accuracy"]), 6) > TWIN_LEVEL))  # 0.5 is not > 0.5
     majority = (row["metrics"].get("majority") or {}).get("accuracy")
     if majority is None:
         checks.append(("clears the majority class", None))
@@ -480,11 +480,15 @@ def notes(rows: list[dict]) -> list[str]:
     for r in rows:
         if not r["experiment"].endswith("_untargeted") or _is_baseline(r):  # the two losses of the full model
             continue
-        targeted = _find(rows, r["experiment"].removesuffix("_untargeted"), r["noise"])
+        # the targeted run of the same model, scene counts and replicate (the two experiments' epochs differ)
+        targeted = next((t for t in rows if t["experiment"] == r["experiment"].removesuffix("_untargeted")
+                         and t["noise"] == r["noise"] and not _is_baseline(t) and t.get("network") == r.get("network")
+                         and t.get("scenes") == r.get("scenes") and t.get("replicate", 0) == r.get("replicate", 0)),
+                        None)
         if targeted is None:
             continue
         majority = (r["metrics"].get("majority") or {}).get("accuracy")
-        out.append(f"- **Targeted vs untargeted loss**, noise={r['noise']}: {_pct(targeted['metrics']['accuracy'])} vs "
+        out.append(f"- **Targeted vs untargeted loss**, {_row_label(r)}: {_pct(targeted['metrics']['accuracy'])} vs "
                    f"{_pct(r['metrics']['accuracy'])} accuracy (the seed: 80.5 vs 54.9); the untargeted model's recall "
                    f"is {_pct(r['metrics'].get('recall'))} and the majority class scores {_pct(majority)}.")
     return out

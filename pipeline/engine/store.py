@@ -144,7 +144,7 @@ def _dumps(value: Any) -> bytes:
 def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
     """The artifact's bytes, written into a local folder (the same for local and remote stores).
 
-    The files are those zarr 3 writes for the same calls (tests/pipeline/engine/test_store.py compares them
+    The files are those zarr 3 writes for the same calls (tests/pipeline/test_store.py compares them
     byte for byte), written directly: through zarr's API each array costs several milliseconds of event-loop
     hand-offs and metadata objects (~80 ms for a scene artifact of 11 arrays, ~0.18 s of a scene's label
     tasks), here well under one. An artifact with an array of another dtype or byte order is written by zarr."""
@@ -160,6 +160,9 @@ def _write_group(path: str, output: StageOutput, attrs: dict[str, Any]) -> None:
             raise ValueError(f"array {name!r} has {array.ndim} dimensions but {len(dims)} names {dims}")
         arrays[name] = (array, dims)
         checksums[name] = array_checksum(array)
+    nested = [name for name in arrays if any("/".join(name.split("/")[:d]) in arrays for d in range(1, name.count("/") + 1))]
+    if nested:  # zarr refuses a node under an array; a reader of the files would too
+        raise ValueError(f"array {nested[0]!r} lies under another array of the same artifact")
     all_attrs = dict(attrs)
     all_attrs.update(output.attrs)
     all_attrs["store_format"] = STORE_FORMAT

@@ -36,6 +36,10 @@ def test_notes_explain_rows_below_the_seed_and_compare_baselines():
     assert "above the majority class" not in text  # 85 vs 60: far above
     untargeted_blind = _row("tabletop_mugs_untargeted", accuracy=0.51, safety=None, blank_depth=True)
     assert "vs 51.0 accuracy" not in "\n".join(notes(rows + [untargeted_blind]))  # the losses of full models only
+    # each untargeted replicate beside the targeted run of its own replicate
+    pair = [dict(_row("tabletop_mugs", accuracy=0.95), replicate=1), dict(_row("tabletop_mugs_untargeted", accuracy=0.7),
+                                                                          replicate=1)]
+    assert "95.0 vs 70.0 accuracy" in "\n".join(notes(rows + pair)) and "88.0 vs 70.0" not in "\n".join(notes(rows + pair))
     close = "\n".join(notes([_row("tabletop_3dnet", accuracy=0.62, safety=0.7)]))
     assert ("tabletop_3dnet, VGG16-FCN + pixel path, noise=none, 300 training scenes: only 2.0 points above the "
             "majority class") in close
@@ -395,6 +399,9 @@ def test_ik_channel_rows_meet_baselines_that_read_the_ik_channels_too():
                                                   "scene-dependent proposals by > 0.5 points (90.0 vs 89.7)"] is False
     path_cf["metrics"]["scene_dependent"]["accuracy"] = 0.89
     assert "fails" not in _verdict(path_full, rows)
+    path_full["metrics"]["scene_dependent"]["accuracy"], path_cf["metrics"]["scene_dependent"]["accuracy"] = 0.805, 0.8
+    assert dict(baseline_checks(path_full, rows))["beats the per-pixel model with the same path channels on "
+                                                  "scene-dependent proposals by > 0.5 points (80.5 vs 80.0)"] is False
     assert not any("path channels" in what for what, _ in baseline_checks(full, rows))
 
 

@@ -286,7 +286,9 @@ def _tree(root: Path) -> dict[str, bytes]:
 
 def test_direct_writer_writes_the_bytes_zarr_writes(tmp_path):
     """The store writes artifacts without zarr's API (pipeline.engine.store._write_group_direct): same files, same
-    bytes as zarr 3's own calls, for every dtype it takes, empty, all-fill and -0.0 arrays, nested groups."""
+    bytes as zarr 3's own calls, for every dtype it takes, empty, all-fill and -0.0 arrays, nested groups. Against
+    the installed zarr (requirements.lock's): a zarr that writes other metadata fails here, while reading stays
+    sound (the reader sends any other form to zarr)."""
     from pipeline.engine.store import _DirectReader, _write_group_direct, _write_group_zarr
 
     rng = np.random.default_rng(0)
@@ -344,3 +346,11 @@ def test_arrays_of_other_dtypes_go_through_zarr_and_big_endian_arrays_verify(tmp
     view = store.open("scene", "k")
     np.testing.assert_array_equal(view["b"], big_endian)
     np.testing.assert_array_equal(view["c"], np.ones(2, np.complex64))
+
+
+def test_an_array_under_another_array_is_refused_before_anything_is_written(tmp_path):
+    store = Store(tmp_path / "s")
+    store.prepare()
+    with pytest.raises(ValueError, match="'a/b' lies under another array"):
+        store.write("scene", "k", StageOutput({"a": np.zeros(2), "a/b": np.ones(2)}, {}), {})
+    assert not store.exists("scene", "k") and os.listdir(tmp_path / "s" / "scene") == []
