@@ -410,10 +410,14 @@ def protocol_differences(row: dict) -> list[str]:
     return out
 
 
-def _find(rows: list[dict], experiment: str, noise: str, blank_depth: bool = False) -> dict | None:
+def _find(rows: list[dict], experiment: str, noise: str, blank_depth: bool = False,
+          like: dict | None = None) -> dict | None:
+    """The first non-context-free run of `experiment` and `noise`; with `like`, of its network, scene counts and
+    replicate too."""
+    same = ("network", "scenes", "replicate")
     return next((r for r in rows if r["experiment"] == experiment and r["noise"] == noise
-                 and r["blank_depth"] == blank_depth and not str(r.get("variant", "")).startswith("context_free")),
-                None)
+                 and r["blank_depth"] == blank_depth and not str(r.get("variant", "")).startswith("context_free")
+                 and (like is None or all(r.get(k, 0) == like.get(k, 0) for k in same))), None)
 
 
 def _is_baseline(row: dict) -> bool:
@@ -481,10 +485,7 @@ def notes(rows: list[dict]) -> list[str]:
         if not r["experiment"].endswith("_untargeted") or _is_baseline(r):  # the two losses of the full model
             continue
         # the targeted run of the same model, scene counts and replicate (the two experiments' epochs differ)
-        targeted = next((t for t in rows if t["experiment"] == r["experiment"].removesuffix("_untargeted")
-                         and t["noise"] == r["noise"] and not _is_baseline(t) and t.get("network") == r.get("network")
-                         and t.get("scenes") == r.get("scenes") and t.get("replicate", 0) == r.get("replicate", 0)),
-                        None)
+        targeted = _find(rows, r["experiment"].removesuffix("_untargeted"), r["noise"], like=r)
         if targeted is None:
             continue
         majority = (r["metrics"].get("majority") or {}).get("accuracy")

@@ -106,7 +106,6 @@ def is_url(root: str | os.PathLike) -> bool:
 _ZARR_TYPES = {np.dtype(t): t for t in ("bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32",
                                         "uint64", "float16", "float32", "float64")}
 _NUMPY_TYPES = {name: dtype for dtype, name in _ZARR_TYPES.items()}
-_ZSTD = {"name": "zstd", "configuration": {"level": 0, "checksum": False}}
 
 
 def _direct_dtype(array: np.ndarray) -> bool:
@@ -122,7 +121,7 @@ def _array_metadata(shape: tuple[int, ...], dtype: np.dtype, dims) -> dict[str, 
             "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": [max(1, s) for s in shape]}},
             "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
             "fill_value": False if kind == "b" else (0.0 if kind == "f" else 0),
-            "codecs": [serializer, dict(_ZSTD, configuration=dict(_ZSTD["configuration"]))],
+            "codecs": [serializer, {"name": "zstd", "configuration": {"level": 0, "checksum": False}}],
             "attributes": {}, "dimension_names": list(dims), "zarr_format": 3, "node_type": "array",
             "storage_transformers": []}
 
@@ -131,10 +130,17 @@ def _chunk_name(ndim: int) -> str:
     return "/".join(["c"] + ["0"] * ndim)
 
 
-def _is_fill(array: np.ndarray) -> bool:
+def _is_fill(contiguous: np.ndarray) -> bool:
     """zarr's test for a chunk it does not write (write_empty_chunks=False): every element equals the fill value,
-    bit for bit for floats (so -0.0 is written)."""
-    return not np.ascontiguousarray(array).view(np.uint8).any()
+    bit for bit for floats (so -0.0 is written). `contiguous`: a C-contiguous array."""
+    return not contiguous.view(np.uint8).any()
+
+
+def _consolidated_group(attributes: dict[str, Any], members: dict[str, Any]) -> dict[str, Any]:
+    """A group's metadata with its members inline, as zarr's consolidate_metadata writes it."""
+    return {"attributes": attributes, "zarr_format": 3,
+            "consolidated_metadata": {"kind": "inline", "must_understand": False, "metadata": members},
+            "node_type": "group"}
 
 
 def _dumps(value: Any) -> bytes:
@@ -190,19 +196,18 @@ def _write_group_direct(path: str, arrays: dict[str, tuple[np.ndarray, tuple]], 
             if folder not in consolidated:
                 (root / folder).mkdir(exist_ok=True)
                 (root / folder / "zarr.json").write_bytes(_dumps(group_meta))
-                consolidated[folder] = {"attributes": {}, "zarr_format": 3, "consolidated_metadata": {
-                    "kind": "inline", "must_understand": False, "metadata": {}}, "node_type": "group"}
+                consolidated[folder] = _consolidated_group({}, {})
         meta = _array_metadata(array.shape, array.dtype, dims)
         (root / name).mkdir()
         (root / name / "zarr.json").write_bytes(_dumps(meta))
-        if array.size and not _is_fill(array):
+        contiguous = np.ascontiguousarray(array)
+        if array.size and not _is_fill(contiguous):
             chunk = root / name / _chunk_name(array.ndim)
             chunk.parent.mkdir(parents=True, exist_ok=True)
-            chunk.write_bytes(zstd.encode(np.ascontiguousarray(array).tobytes()))
+            chunk.write_bytes(zstd.encode(contiguous.tobytes()))
         consolidated[name] = meta
     ordered = {name: consolidated[name] for name in sorted(consolidated, key=lambda n: (n.count("/"), n))}
-    (root / "zarr.json").write_bytes(_dumps({"attributes": attrs, "zarr_format": 3, "consolidated_metadata": {
-        "kind": "inline", "must_understand": False, "metadata": ordered}, "node_type": "group"}))
+    (root / "zarr.json").write_bytes(_dumps(_consolidated_group(attrs, ordered)))
 
 
 def _write_group_zarr(path: str, arrays: dict[str, tuple[np.ndarray, tuple]], all_attrs: dict[str, Any]) -> None:
@@ -239,6 +244,16 @@ def _direct_form(meta: Any) -> np.dtype | None:
     return dtype if meta == _array_metadata(tuple(shape), dtype, dims) else None
 
 
+class _ZarrReader:
+    """An artifact read through zarr's API (a remote store; the direct reader's other forms)."""
+
+    def __init__(self, group):
+        self.group, self.attrs = group, dict(group.attrs)
+
+    def read(self, name: str) -> np.ndarray:
+        return np.asarray(self.group[name][...])
+
+
 class _DirectReader:
     """A local artifact read without zarr's API: attributes and array metadata from the group's zarr.json
     (consolidated, as zarr reads them), and each array in the direct writer's form (one chunk, bytes + zstd,
@@ -260,8 +275,8 @@ class _DirectReader:
         dtype = _direct_form(meta)
         if dtype is None:
             if self._zarr is None:
-                self._zarr = zarr.open_group(store=str(self.path), mode="r", zarr_format=3)
-            return np.asarray(self._zarr[name][...])
+                self._zarr = _ZarrReader(zarr.open_group(store=str(self.path), mode="r", zarr_format=3))
+            return self._zarr.read(name)
         shape = tuple(meta["shape"])
         chunk = self.path / name / _chunk_name(len(shape))
         try:
@@ -363,8 +378,8 @@ class LocalFiles:
             raise
         return final
 
-    def open_group(self, stage: str, key: str):
-        return zarr.open_group(store=str(self.root / stage / key), mode="r", zarr_format=3)
+    def open_reader(self, stage: str, key: str) -> "_DirectReader":
+        return _DirectReader(self.root / stage / key)
 
     def missing_arrays(self, stage: str, key: str, names: list[str]) -> list[str]:
         """Arrays of a complete-looking artifact whose metadata is not there (one stat each)."""
@@ -479,12 +494,12 @@ class FsspecFiles:
             self.fs.makedirs(os.path.dirname(remote), exist_ok=True)
         self.fs.put_file(local, remote)
 
-    def open_group(self, stage: str, key: str):
+    def open_reader(self, stage: str, key: str) -> _ZarrReader:
         from zarr.storage import FsspecStore
 
         store = FsspecStore.from_url(self.location(stage, key), storage_options=self.storage_options or None,
                                      read_only=True)
-        return zarr.open_group(store=store, mode="r", zarr_format=3)
+        return _ZarrReader(zarr.open_group(store=store, mode="r", zarr_format=3))
 
     def missing_arrays(self, stage: str, key: str, names: list[str]) -> list[str]:
         # one request per array on an object store; and zarr.json is moved into place last here, so its
@@ -617,12 +632,8 @@ class Store:
         if not self.exists(stage, key):
             raise StoreError(f"artifact {stage}/{key} is not in the store {self.root}")
         try:
-            if isinstance(self.files, LocalFiles):
-                reader = _DirectReader(self.files.root / stage / key)
-                attrs, read = dict(reader.attrs), reader.read
-            else:
-                group = self.files.open_group(stage, key)
-                attrs, read = dict(group.attrs), lambda name: np.asarray(group[name][...])
+            reader = self.files.open_reader(stage, key)  # local files: read directly; a remote store: through zarr
+            attrs, read = dict(reader.attrs), reader.read
         except Exception as err:
             raise CorruptArtifact(f"artifact {path} is unreadable ({type(err).__name__}: {err})") from err
         if attrs.get("store_format") != STORE_FORMAT:
