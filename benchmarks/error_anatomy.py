@@ -2,7 +2,11 @@
 from a restart, not at all) and by whether its gripper label is fragile (flips when the grasp moves by
 less than a pixel). Reads a finished run's evaluate artifact and its stored inputs; writes nothing.
 
-    python benchmarks/error_anatomy.py <run dir> [--delta 0.004]
+    python benchmarks/error_anatomy.py <run dir> [--delta 0.004] [--compare <run dir> ...]
+
+--compare: further runs on the same test scenes and labels (baselines, replicates, other models), scored on
+the first run's split into fragile and robust labels: accuracy at p = 0.5 and at each run's tuned threshold,
+on all test proposals, on the robust ones (no label within 4 mm of flipping) and on the fragile ones.
 
 Why: a label the network cannot learn from the image is either arbitrary (which IK start succeeded
 decides the arm's configuration, and with it the straight path) or finer than the image (a clearance of
@@ -26,6 +30,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("run_dir")
     parser.add_argument("--delta", type=float, default=0.004, help="metres the grasp moves along each hand axis")
+    parser.add_argument("--compare", nargs="*", default=[], help="other runs on the same test scenes")
     args = parser.parse_args()
     import torch
 
@@ -79,6 +84,30 @@ def main() -> None:
     wrong = ~right & solved
     print(f"\nerrors on solved proposals: {wrong.sum()}; on fragile ones {(wrong & fragile).sum()}, "
           f"on restart-solved ones {(wrong & ~start).sum()}")
+    if args.compare:
+        compare_runs([args.run_dir, *args.compare], reachable, reason, fragile)
+
+
+def compare_runs(run_dirs: list[str], reachable: np.ndarray, reason: np.ndarray, fragile: np.ndarray) -> None:
+    """Each run's accuracy (%) at p = 0.5 and at its tuned threshold, on all, robust and fragile test labels."""
+    from benchmarks.stored_run import StoredRun
+
+    print(f"\n| run | accuracy p = 0.5: all / robust / fragile | tuned: all / robust / fragile | errors on robust "
+          f"labels (of {int((~fragile).sum())}) |")
+    print("|---|---|---|---:|")
+    for run_dir in run_dirs:
+        group = StoredRun(run_dir).artifact("evaluate")
+        p = np.asarray(group["proposals/p"])
+        if len(p) != len(reachable) or not np.array_equal(np.asarray(group["proposals/reachable"], bool), reachable) \
+                or not np.array_equal(np.asarray(group["proposals/reason"]), reason):
+            raise SystemExit(f"{run_dir}: its test proposals or labels differ from the first run's")
+        tuned = (dict(group.attrs)["metrics"].get("tuned") or {}).get("threshold", 0.5)
+        cells, robust_errors = [], 0
+        for threshold in (0.5, tuned):
+            right = (p >= threshold) == reachable
+            cells.append(" / ".join(f"{100 * right[rows].mean():.1f}" for rows in (slice(None), ~fragile, fragile)))
+            robust_errors = int((~right & ~fragile).sum())  # at the tuned threshold (the last)
+        print(f"| {run_dir} | {cells[0]} | {cells[1]} | {robust_errors} |")
 
 
 if __name__ == "__main__":

@@ -31,8 +31,12 @@ SEED = {
 ORDER = ["tabletop_mugs", "tabletop_mugs_blind", "tabletop_mugs_untargeted", "box_mugs", "mixed_mugs",
          "tabletop_bottles", "tabletop_bottles_anyfree", "tabletop_3dnet", "varied_tabletop", "varied_box"]
 # Model variants of a row: the full models and the two baselines they must beat.
+# the path-channel networks: the default and its options (an oriented depth patch, context dropout); each pairs
+# with the default's baselines, which have no context to add them to
+_PATH_NETWORKS = ("fcn_pixel_ik_path", "fcn_pixel_crop_ik_path", "fcn_pixel_cdrop_ik_path",
+                  "fcn_pixel_crop_cdrop_ik_path")
 VARIANTS = ("fcn", "fcn_pixel", "fcn_pixel_points", "fcn_pixel_scans", "fcn_pixel_points_scans", "fcn_pixel_ik",
-            "fcn_pixel_ik_path", "context_free", "context_free_points", "context_free_ik", "context_free_ik_path", "blind")
+            *_PATH_NETWORKS, "context_free", "context_free_points", "context_free_ik", "context_free_ik_path", "blind")
 BASELINES = ("context_free", "blind")
 # A full network's context-free baseline reads the same inputs at the proposal's pixel (point features or not),
 # as long as they describe the proposal alone: the path channels read the depth image along the goal's path, so
@@ -40,14 +44,18 @@ BASELINES = ("context_free", "blind")
 # the IK channels only, and the per-pixel model with the path channels is a third baseline (PATH_TWIN_OF): the
 # full model's lead over it is what the FCN's own context adds beyond that hand-made feature.
 CONTEXT_FREE_OF = {"fcn_pixel_points": "context_free_points", "fcn_pixel_points_scans": "context_free_points",
-                   "fcn_pixel_ik": "context_free_ik", "fcn_pixel_ik_path": "context_free_ik"}
-PATH_TWIN_OF = {"fcn_pixel_ik_path": "context_free_ik_path"}
+                   "fcn_pixel_ik": "context_free_ik", **{n: "context_free_ik" for n in _PATH_NETWORKS}}
+PATH_TWIN_OF = {n: "context_free_ik_path" for n in _PATH_NETWORKS}
 VARIANT_NAMES = {"fcn": "VGG16-FCN (the seed's)", "fcn_pixel": "VGG16-FCN + pixel path",
                  "fcn_pixel_points": "VGG16-FCN + pixel path + point features",
                  "fcn_pixel_scans": "VGG16-FCN + pixel path + directional scans",
                  "fcn_pixel_points_scans": "VGG16-FCN + pixel path + point features + directional scans",
                  "fcn_pixel_ik": "VGG16-FCN + pixel path + IK solution channels",
                  "fcn_pixel_ik_path": "VGG16-FCN + pixel path + IK solution and path channels",
+                 "fcn_pixel_crop_ik_path": "VGG16-FCN + pixel path + oriented depth patch + IK solution and path channels",
+                 "fcn_pixel_cdrop_ik_path": "VGG16-FCN + pixel path (context dropout) + IK solution and path channels",
+                 "fcn_pixel_crop_cdrop_ik_path":
+                     "VGG16-FCN + pixel path + oriented depth patch (context dropout) + IK solution and path channels",
                  "context_free_points": "context-free (1x1 convs) + point features",
                  "context_free_ik": "context-free (1x1 convs) + IK solution channels",
                  "context_free_ik_path": "context-free (1x1 convs) + IK solution and path channels",
@@ -101,6 +109,17 @@ def _conf_value(relative: str, dotted: str):
             return None
         value = value[part]
     return value
+
+
+def network_name(model: dict) -> str:
+    """The architecture a run's model config describes, blanked or not (a key of VARIANT_NAMES)."""
+    network = ("context_free" if model.get("arch") == "pixel_mlp"
+               else "fcn_pixel" if model.get("pixel_path") else "fcn")
+    for key, suffix in (("point_features", "_points"), ("scan_channels", "_scans"), ("crop_size", "_crop"),
+                        ("context_dropout", "_cdrop"), ("ik_channels", "_ik"), ("path_channels", "_path")):
+        if model.get(key):
+            network += suffix
+    return network
 
 
 def training_settings(config: dict) -> str:
@@ -177,16 +196,7 @@ def summarise(manifest_path: Path) -> dict | None:
     camera = config.get("camera", {})
     model = config.get("model") or {}
     blank_depth = bool(model.get("blank_depth", False))
-    network = ("context_free" if model.get("arch") == "pixel_mlp"
-               else "fcn_pixel" if model.get("pixel_path") else "fcn")  # the architecture, blanked or not
-    if model.get("point_features"):
-        network += "_points"
-    if model.get("scan_channels"):
-        network += "_scans"
-    if model.get("ik_channels"):
-        network += "_ik"
-    if model.get("path_channels"):
-        network += "_path"
+    network = network_name(model)
     variant = "blind" if blank_depth else network
     experiment = manifest.get("name") or config.get("name")
     corpus = config.get("corpus") or {}
@@ -202,6 +212,7 @@ def summarise(manifest_path: Path) -> dict | None:
         # models of any width (its weights do not depend on the setting: seeds come from the data's keys)
         "image": f"{camera.get('width')}x{camera.get('height')}",
         "width": None if model.get("arch") == "pixel_mlp" else model.get("width"),
+        "model_file": model.get("name"),  # conf/model/<name>.yaml, whose width is that model's default
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
         "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
         "training": ", ".join(p for p in (training_settings(config), older_labels(tasks)) if p),
@@ -326,7 +337,9 @@ def _verdict(row: dict, rows: list[dict] | None = None) -> str:
         failed += [f"{what} in replicate {other.get('replicate', 0)}"
                    for what, ok in baseline_checks(other, rows) if ok is False]
     if not failed and not unmeasured:
-        return text + "; holds against its baselines" if beats is not None else "holds against its baselines"
+        # "no seed figure" says nothing once the baselines hold; the ablation keeps its label
+        return f"{text}; holds against its baselines" if beats is not None or text.startswith("ablation") \
+            else "holds against its baselines"
     parts = []
     if failed:
         parts.append("fails: " + "; ".join(failed))
@@ -373,6 +386,10 @@ def _model_name(row: dict) -> str:
     # an image size other than the cpu scale's (conf/scale/cpu.yaml), so that such a row is told apart
     default_image = f"{_conf_value('scale/cpu.yaml', 'camera.width')}x{_conf_value('scale/cpu.yaml', 'camera.height')}"
     name += f" ({row['image']})" if row.get("image") not in (None, default_image) else ""
+    # a width other than the model file's own (conf/model/<name>.yaml), so that two widths' rows are told apart
+    default_width = _conf_value(f"model/{row['model_file']}.yaml", "width") if row.get("model_file") else None
+    if row.get("width") is not None and default_width is not None and float(row["width"]) != float(default_width):
+        name += f" (width {row['width']:g})"
     return name + (f" (replicate {row['replicate']})" if row.get("replicate") else "")
 
 

@@ -441,7 +441,8 @@ def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
 
 
 MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidden", "proposal_pixels",
-                           "point_features", "scan_channels", "scan_spread")
+                           "point_features", "scan_channels", "scan_spread", "crop_size",
+                           "context_dropout")
 
 
 def keep_best_metric(train: dict, has_val: bool) -> str | None:

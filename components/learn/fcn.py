@@ -46,6 +46,23 @@ five pools from few labels. The scans run in all four directions, so no camera p
 idea of the Inside-Outside Net's four directional recurrent passes, Bell et al. 2016, with a max in place
 of the recurrence). On the stride-4 grid they cost ~1/16 of full-resolution scans.
 
+crop_size S > 0 (vgg16_fcn with pixel_path and proposal_pixels): a local-geometry path beside the FCN's
+context. For each proposal pixel an S x S patch of the raw depth image is read around it on axes turned by
+the proposal's roll theta (the gripper's closing direction in the image when the approach faces the
+camera), as depth relative to the proposal's own (clipped at +-CROP_DEPTH_RANGE metres) with a flag for
+pixels that have a return; a small CNN (two stride-2 stages) turns it into CROP_FEATURES values the head
+reads. The FCN's finest context is its stride-8 skip, coarser than a finger (~1-2 pixels at 160x120); the
+patch, at full resolution and in the gripper's own orientation, shows where the target's surfaces lie
+around the fingers (GQ-CNN's gripper-aligned crops, Mahler et al. 2017). Patches are built from the input
+without a gradient (nearest-pixel sampling: a gather, deterministic on every device).
+
+context_dropout p > 0 (vgg16_fcn with pixel_path and proposal_pixels): in training, each proposal's
+context features (the FCN's K channels, the scans, the patch) are zeroed together with probability p
+(the rest scaled by 1 / (1 - p)), so that the head learns to predict from the pixel path alone as well and
+reads the context as a correction: with the per-pixel path reading the path channels, the FCN fits its
+training scenes better than the per-pixel model and predicts test scenes no better (docs/experiments.md,
+session 20), the mark of a context that overfits.
+
 reason_classes C > 0 (both, on proposal pixels): an auxiliary head beside the reachability head, trained to
 name each proposal's label reason (reachable, no IK solution, gripper in collision, path in collision;
 `+train.reason_weight`). It reads what the reachability head reads and sends its gradient into the shared
@@ -71,6 +88,8 @@ VGG16_BLOCKS: tuple[tuple[int, int], ...] = ((2, 64), (2, 128), (3, 256), (3, 51
 TOTAL_STRIDE = 32  # five 2x2 pools
 MIN_CHANNELS = 4
 SCAN_STRIDE = 4  # the directional scans run on pool2's grid
+CROP_FEATURES = 32  # what the oriented depth patch's CNN hands the head
+CROP_DEPTH_RANGE = 0.15  # metres: relative depth of the patch clipped to +- this, then scaled to +-1
 
 
 def scaled_channels(channels: int, width: float) -> int:
@@ -91,7 +110,7 @@ class VGG16FCN(nn.Module):
     def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
                  pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3,
                  point_features: bool = False, scan_channels: int = 0, scan_spread: int = 1,
-                 reason_classes: int = 0):
+                 reason_classes: int = 0, crop_size: int = 0, context_dropout: float = 0.0):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
@@ -115,6 +134,16 @@ class VGG16FCN(nn.Module):
         if self.scan_channels and not (self.pixel_path and self.proposal_pixels):
             raise ValueError("scan_channels > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
         self.reason_classes = _check_reason_classes(reason_classes, self.proposal_pixels)
+        if isinstance(crop_size, bool) or int(crop_size) != crop_size or crop_size < 0 or 0 < crop_size < 4:
+            raise ValueError(f"crop_size must be 0 (off) or an integer >= 4, got {crop_size!r}")
+        self.crop_size = int(crop_size)
+        if self.crop_size and not (self.pixel_path and self.proposal_pixels):
+            raise ValueError("crop_size > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
+        if isinstance(context_dropout, bool) or not 0 <= context_dropout < 1:
+            raise ValueError(f"context_dropout must be in [0, 1) (0 = off), got {context_dropout!r}")
+        self.context_dropout = float(context_dropout)
+        if self.context_dropout and not (self.pixel_path and self.proposal_pixels):
+            raise ValueError("context_dropout > 0 needs pixel_path=True and proposal_pixels=True (the head's context)")
         features = self.in_channels + (2 if self.point_features else 0)
         if self.proposal_pixels and not self.pixel_path:
             raise ValueError("proposal_pixels needs pixel_path=True")
@@ -152,8 +181,9 @@ class VGG16FCN(nn.Module):
             if scan:  # from pool2 (stride 4)
                 c2 = scaled_channels(VGG16_BLOCKS[1][1], self.width)
                 self.scan_local = nn.Sequential(nn.Conv2d(c2, scan, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(scan))
-            self.head = nn.Sequential(nn.Linear(h + k + 5 * scan, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h),
-                                      nn.Linear(h, 1))
+            crop = CROP_FEATURES if self.crop_size else 0
+            self.head = nn.Sequential(nn.Linear(h + k + 5 * scan + crop, h), nn.ReLU(inplace=True),
+                                      nn.BatchNorm1d(h), nn.Linear(h, 1))
         elif self.pixel_path:
             h = self.pixel_hidden
             self.pixel = nn.Sequential(nn.Conv2d(features, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
@@ -161,8 +191,15 @@ class VGG16FCN(nn.Module):
             self.head = nn.Sequential(nn.Conv2d(h + k, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
                                       nn.Conv2d(h, 1, 1))
         self._init_weights()
+        if self.crop_size:  # built after the other weights are drawn: those stay as without it
+            self.crop = oriented_patch_cnn(self.crop_size)
+            for module in self.crop.modules():
+                if isinstance(module, nn.Conv2d):
+                    nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+                    nn.init.zeros_(module.bias)
         if self.reason_classes:  # built after the other weights are drawn: those stay as without it
-            h, joined = self.pixel_hidden, self.pixel_hidden + k + 5 * self.scan_channels
+            h = self.pixel_hidden
+            joined = h + k + 5 * self.scan_channels + (CROP_FEATURES if self.crop_size else 0)
             self.reason_head = nn.Sequential(nn.Linear(joined, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h),
                                              nn.Linear(h, self.reason_classes))
 
@@ -187,6 +224,10 @@ class VGG16FCN(nn.Module):
             config.update(context_channels=self.context_channels, pixel_path=True, pixel_hidden=self.pixel_hidden)
         if self.scan_channels:  # absent when off: older configs hold
             config.update(scan_channels=self.scan_channels, scan_spread=self.scan_spread)
+        if self.crop_size:
+            config["crop_size"] = self.crop_size
+        if self.context_dropout:
+            config["context_dropout"] = self.context_dropout
         return {**config, **input_options_config(self)}
 
     def forward(self, x: Tensor, with_reasons: bool = False):
@@ -225,7 +266,17 @@ class VGG16FCN(nn.Module):
             context = _gather(score, mask)  # [P, K]
             if scans is not None:  # each proposal pixel reads its cell
                 context = torch.cat([context, _gather(_cells_to_pixels(scans, SCAN_STRIDE, h, w), mask)], dim=1)
-            joined = lambda: torch.cat([self.pixel(rows), context], dim=1)  # noqa: E731  [P, hidden + K (+ 5S)]
+
+            def joined():  # [P, hidden + K (+ 5 scans) (+ CROP_FEATURES)], run only where _scatter asks
+                parts = [context]
+                if self.crop_size:
+                    parts.append(self.crop(oriented_depth_patches(raw[:, 0], mask, rows[:, self.proposal_channel],
+                                                                  self.crop_size)))
+                around = torch.cat(parts, dim=1)  # [P, K (+ ...)]: what the proposal's neighbourhood says
+                if self.training and self.context_dropout:  # whole rows: the head must also do without it
+                    keep = torch.rand(around.shape[0], 1, device=around.device) >= self.context_dropout
+                    around = around * keep.to(around.dtype) / (1 - self.context_dropout)
+                return torch.cat([self.pixel(rows), around], dim=1)
             if not with_reasons:
                 return _scatter(lambda: self.head(joined()), mask, rows, self.training, anchor=score)
             return _with_reasons(joined, self.head, self.reason_head, mask, rows, self.training, anchor=score)
@@ -386,6 +437,42 @@ def _running_max(x: Tensor, dim: int, towards_end: bool) -> Tensor:
         x = torch.maximum(x, moved)
         shift *= 2
     return x
+
+
+def oriented_patch_cnn(size: int) -> nn.Sequential:
+    """[P, 2, S, S] patches -> [P, CROP_FEATURES]: two stride-2 conv3x3 stages (16, 32 channels) -> a linear
+    layer, each followed by ReLU then BatchNorm (the FCN's pattern). A full-resolution first stage costs 4x as
+    much: forward and backward of 1,000 patches (a batch's proposals) at S = 20, one thread, 0.25 s against 0.06 s."""
+    cells = -(-(-(-size // 2)) // 2)  # ceil(ceil(S / 2) / 2): the side after two stride-2 convs
+    layers: list[nn.Module] = []
+    for c_in, c_out, stride in ((2, 16, 2), (16, 32, 2)):
+        layers += [nn.Conv2d(c_in, c_out, 3, stride=stride, padding=1), nn.ReLU(inplace=True), nn.BatchNorm2d(c_out)]
+    layers += [nn.Flatten(), nn.Linear(32 * cells * cells, CROP_FEATURES), nn.ReLU(inplace=True),
+               nn.BatchNorm1d(CROP_FEATURES)]
+    return nn.Sequential(*layers)
+
+
+@torch.no_grad()
+def oriented_depth_patches(depth: Tensor, mask: Tensor, theta: Tensor, size: int) -> Tensor:
+    """depth [B, H, W] metres (0 = no return), mask [B, H, W] (P proposal pixels), theta [P] rad ->
+    [P, 2, S, S]: around each proposal pixel (in mask order), the nearest pixels on axes (cos theta, sin theta)
+    and (-sin theta, cos theta) in (u, v), one pixel apart; channel 0 their depth minus the proposal's,
+    clipped to +-CROP_DEPTH_RANGE and scaled to +-1 (0 where there is no return), channel 1 1 where a pixel
+    is inside the image and has a return, else 0."""
+    h, w = depth.shape[-2:]
+    index = mask.nonzero()  # [P, 3] (batch, v, u), the order of _gather
+    offsets = torch.arange(size, dtype=depth.dtype, device=depth.device) - (size - 1) / 2  # [S]
+    along, across = offsets[None, :], offsets[:, None]  # [1, S] columns along the closing axis, [S, 1] rows
+    cos_t, sin_t = torch.cos(theta)[:, None, None], torch.sin(theta)[:, None, None]  # [P, 1, 1]
+    u = torch.round(index[:, 2, None, None] + cos_t * along - sin_t * across).long()  # [P, S, S]
+    v = torch.round(index[:, 1, None, None] + sin_t * along + cos_t * across).long()
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    flat = (index[:, 0, None, None] * h + v.clamp(0, h - 1)) * w + u.clamp(0, w - 1)  # [P, S, S]
+    values = depth.reshape(-1)[flat]  # [P, S, S]
+    centre = depth[index[:, 0], index[:, 1], index[:, 2]][:, None, None]  # [P, 1, 1]
+    valid = inside & (values > 0)
+    relative = ((values - centre).clamp(-CROP_DEPTH_RANGE, CROP_DEPTH_RANGE) / CROP_DEPTH_RANGE) * valid
+    return torch.stack([relative, valid.to(depth.dtype)], dim=1)
 
 
 def _gather(x: Tensor, mask: Tensor) -> Tensor:

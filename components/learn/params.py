@@ -31,6 +31,8 @@ class TrainParams:
     point_features: bool = _key("model.point_features", False)  # append (u' - 1/2) depth and (v' - 1/2) depth to the inputs
     scan_channels: int = _key("model.scan_channels", 0)  # vgg16_fcn with the pixel path on proposal pixels: directional-scan context (0 = off)
     scan_spread: int = _key("model.scan_spread", 1)  # the scans' band: +- this many stride-4 cells across the scan direction
+    crop_size: int = _key("model.crop_size", 0)  # vgg16_fcn with the pixel path on proposal pixels: side of the oriented depth patch (0 = off)
+    context_dropout: float = _key("model.context_dropout", 0.0)  # vgg16_fcn, as crop_size: chance a proposal's context is zeroed in training
     max_epochs: int = 30
     batch_size: int = 5
     lr: float = 0.01
@@ -81,6 +83,16 @@ class TrainParams:
                              f"{self.scan_channels}, {self.scan_spread}")
         if self.scan_channels and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
             raise ValueError("model.scan_channels > 0 needs arch vgg16_fcn with model.pixel_path=true and "
+                             "model.proposal_pixels=true (model=fcn_pixel)")
+        if isinstance(self.crop_size, bool) or self.crop_size < 0 or 0 < self.crop_size < 4:
+            raise ValueError(f"model.crop_size must be 0 (off) or an integer >= 4, got {self.crop_size!r}")
+        if self.crop_size and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
+            raise ValueError("model.crop_size > 0 needs arch vgg16_fcn with model.pixel_path=true and "
+                             "model.proposal_pixels=true (model=fcn_pixel)")
+        if isinstance(self.context_dropout, bool) or not 0 <= self.context_dropout < 1:
+            raise ValueError(f"model.context_dropout must be in [0, 1) (0 = off), got {self.context_dropout!r}")
+        if self.context_dropout and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
+            raise ValueError("model.context_dropout > 0 needs arch vgg16_fcn with model.pixel_path=true and "
                              "model.proposal_pixels=true (model=fcn_pixel)")
         if self.arch == "vgg16_fcn" and not self.pixel_path and (self.context_channels != 1 or self.proposal_pixels):
             raise ValueError("model.context_channels > 1 and model.proposal_pixels need model.pixel_path=true")

@@ -163,6 +163,10 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
             config["proposal_pixels"] = True
         if params.scan_channels:
             config.update(scan_channels=params.scan_channels, scan_spread=params.scan_spread)
+        if params.crop_size:
+            config["crop_size"] = params.crop_size
+        if params.context_dropout:
+            config["context_dropout"] = params.context_dropout
     return {**config, **shared}
 
 

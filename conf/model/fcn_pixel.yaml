@@ -20,3 +20,6 @@ path_channels: true  # needs ik_channels (the path ends in each goal's IK soluti
 # the robot's spheres from the visible surfaces (4 more channels; the default since session 17,
 # docs/experiments.md). false: the 8 path channels of sessions 14-16. Read only with path_channels.
 path_clearance: true
+# Options, off unless set on the command line (docs/experiments.md, session 22): model.crop_size=20 (each
+# proposal's depth patch on the gripper's axes, through a small CNN into the head), model.context_dropout=0.5
+# (each proposal's context zeroed with that chance in training; lifted the Kinect row's scene-dependent accuracy).

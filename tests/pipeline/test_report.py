@@ -64,6 +64,8 @@ def test_verdict_holds_only_against_its_baselines():
     text = _verdict(full, weak)
     assert text.startswith("beats the seed's figures only") and "context-free" in text and "85.0 vs 90.0" in text
     assert "unverified" in _verdict(full, [full]) and "no such run" in _verdict(full, [full])
+    ablation = [{**r, "experiment": "tabletop_mugs_untargeted"} for r in rows]  # the untargeted loss: no seed claim
+    assert _verdict(ablation[0], ablation) == "ablation: compare with the targeted row; holds against its baselines"
     near_majority = _variant_row("fcn_pixel", 0.92, 0.85, majority=0.9)
     assert "majority class by >= 5 points (+2.0)" in _verdict(near_majority, [near_majority, *rows[1:]])
     table = "\n".join(image_table(rows))
@@ -214,6 +216,10 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert "(loss.alpha=0.5)" in _model_name(full)
     assert _model_name({**full, "image": "320x240"}).endswith("(loss.alpha=0.5) (320x240)")
     assert "160x120" not in _model_name({**full, "image": "160x120"})
+    # a width other than the model file's own is named; the file's own width and per-pixel rows (no width) are not
+    assert _model_name({**full, "model_file": "fcn_pixel", "width": 0.25}).endswith("(width 0.25)")
+    assert "width" not in _model_name({**full, "model_file": "fcn_pixel", "width": 0.125})
+    assert "width" not in _model_name({**full, "model_file": "pixel_mlp", "width": None})
 
 
 def test_goal_table_says_which_goal_each_row_meets():
@@ -437,3 +443,16 @@ def test_per_pixel_runs_differing_only_in_width_are_not_replicates():
     assert len(spread_table([twin, again])) == 2  # header and rule: no setting with two replicates
     replicate = dict(twin, replicate=1)
     assert len(spread_table([twin, again, replicate])) == 3  # one row: replicates 0 and 1
+
+
+def test_every_network_of_the_default_model_options_has_a_name_an_order_and_baselines():
+    from pipeline.report import CONTEXT_FREE_OF, PATH_TWIN_OF, VARIANT_NAMES, VARIANTS, network_name
+
+    default = {"arch": "vgg16_fcn", "pixel_path": True, "ik_channels": True, "path_channels": True}
+    for options in ({}, {"crop_size": 20}, {"context_dropout": 0.5}, {"crop_size": 20, "context_dropout": 0.5}):
+        network = network_name({**default, **options})
+        assert network in VARIANTS and network in VARIANT_NAMES
+        assert PATH_TWIN_OF[network] == "context_free_ik_path" and CONTEXT_FREE_OF[network] == "context_free_ik"
+    assert network_name({**default, "crop_size": 0, "context_dropout": 0.0}) == "fcn_pixel_ik_path"
+    assert network_name({"arch": "pixel_mlp", "ik_channels": True, "path_channels": True}) == "context_free_ik_path"
+    assert set(VARIANT_NAMES) <= set(VARIANTS)

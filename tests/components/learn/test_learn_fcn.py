@@ -205,3 +205,94 @@ def test_cells_to_pixels_gives_every_pixel_its_cell():
     pixels = _cells_to_pixels(cells, 4, 7, 10)  # an image that does not fill the last cells
     assert pixels.shape == (1, 1, 7, 10)
     assert pixels[0, 0, 3, 3] == 0 and pixels[0, 0, 4, 0] == 3 and pixels[0, 0, 6, 9] == 5
+
+
+def test_oriented_depth_patches_read_along_the_roll_and_flag_missing_pixels():
+    from components.learn.fcn import CROP_DEPTH_RANGE, oriented_depth_patches
+
+    depth = torch.full((1, 20, 20), 1.0)
+    depth[0, 10, 14] = 1.05  # 4 pixels right of the proposal (+u)
+    depth[0, 0, :] = 0.0  # the top row has no return
+    mask = torch.zeros(1, 20, 20, dtype=torch.bool)
+    mask[0, 10, 10] = True
+    patch = oriented_depth_patches(depth, mask, torch.tensor([0.0]), 9)  # [1, 2, 9, 9]: rows across, columns along
+    assert patch.shape == (1, 2, 9, 9)
+    assert patch[0, 0, 4, 8] == pytest.approx(0.05 / CROP_DEPTH_RANGE) and patch[0, 0, 4, :8].abs().max() == 0
+    turned = oriented_depth_patches(depth, mask, torch.tensor([torch.pi / 2]), 9)  # closing axis along +v
+    assert turned[0, 0, 0, 4] == pytest.approx(0.05 / CROP_DEPTH_RANGE)  # +u is now the patch's first row
+    assert turned[0, 0, 4, 8] == 0
+    edge = torch.zeros_like(mask)
+    edge[0, 2, 1] = True  # near the corner: part of its patch lies outside the image or on the top row
+    flags = oriented_depth_patches(depth, edge, torch.tensor([0.0]), 9)[0, 1]
+    assert flags[0].sum() == 0 and flags[:, :3].sum() == 0 and flags[4, 4] == 1  # row v = -2, columns u < 0
+    assert flags[2].sum() == 0  # row v = 0: no return
+    far = torch.tensor([[[5.0]]]).expand(1, 20, 20).clone()
+    far[0, 10, 10] = 1.0
+    clipped = oriented_depth_patches(far, mask, torch.tensor([0.3]), 5)[0, 0]
+    assert clipped.max() == 1.0 and clipped[2, 2] == 0  # clipped at +-CROP_DEPTH_RANGE
+
+
+def test_crop_path_trains_and_is_configurable():
+    from components.learn.fcn import CROP_FEATURES, build_model
+
+    torch.manual_seed(0)
+    config = {"in_channels": 8, "width": 0.125, "pixel_path": True, "context_channels": 2, "pixel_hidden": 8,
+              "proposal_pixels": True, "crop_size": 12}
+    model = build_model(config)
+    assert model.head[0].in_features == 8 + 2 + CROP_FEATURES
+    x = torch.randn(2, 8, 40, 48)
+    x[:, 0] = x[:, 0].abs() + 0.5
+    x[:, 3] = -1.0
+    x[:, 3, 5:9, 0:3] = 0.5  # proposals at the left edge: their patches leave the image
+    model(x).sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.crop.parameters())
+    assert build_model(model.config()).config() == model.config() and model.config()["crop_size"] == 12
+    model.eval()
+    near = x.clone()
+    near[:, 0, 6, 6] += 0.05  # inside a proposal's patch
+    with torch.no_grad():
+        assert not torch.equal(model(near), model(x))
+    one = x.clone()
+    one[:, 3] = -1.0
+    one[0, 3, 5, 1] = 0.5
+    model.train()
+    assert model(one).abs().sum() == 0  # fewer than two proposals in training: 0 (the crop's BatchNorms not run)
+    for bad in ({"crop_size": 3}, {"crop_size": True}, {"crop_size": 12, "proposal_pixels": False}):
+        with pytest.raises(ValueError, match="crop_size"):
+            build_model({**config, **bad})
+
+
+def test_train_params_refuse_a_crop_without_the_proposal_pixel_path():
+    from components.learn.params import TrainParams
+
+    assert TrainParams(arch="vgg16_fcn", pixel_path=True, proposal_pixels=True, crop_size=16).crop_size == 16
+    with pytest.raises(ValueError, match="model.crop_size"):
+        TrainParams(arch="pixel_mlp", proposal_pixels=True, crop_size=16)
+    with pytest.raises(ValueError, match="model.crop_size"):
+        TrainParams(arch="vgg16_fcn", pixel_path=True, proposal_pixels=True, crop_size=2)
+
+
+def test_context_dropout_zeroes_whole_context_rows_in_training_only():
+    from components.learn.fcn import build_model
+
+    torch.manual_seed(0)
+    config = {"in_channels": 8, "width": 0.125, "pixel_path": True, "context_channels": 4, "pixel_hidden": 8,
+              "proposal_pixels": True, "context_dropout": 0.5}
+    model = build_model(config)
+    assert build_model(model.config()).config() == model.config() and model.config()["context_dropout"] == 0.5
+    seen = []
+    model.head.register_forward_hook(lambda module, args, out: seen.append(args[0].detach().clone()))
+    x = torch.randn(2, 8, 32, 32)
+    x[:, 3] = -1.0
+    x[:, 3, 10:20, 10:20] = 0.5  # 200 proposals
+    model(x).sum().backward()
+    context = seen[-1][:, 8:]  # [P, 4] after the pixel path's 8
+    dropped = (context == 0).all(dim=1)
+    assert 0.3 < dropped.float().mean() < 0.7 and not (context[~dropped] == 0).all(dim=1).any()
+    model.eval()
+    with torch.no_grad():
+        model(x)
+    assert not (seen[-1][:, 8:] == 0).all(dim=1).any()  # evaluation: every row's context
+    for bad in (1.0, -0.1, True):
+        with pytest.raises(ValueError, match="context_dropout"):
+            build_model({**config, "context_dropout": bad})
