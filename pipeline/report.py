@@ -111,6 +111,11 @@ def _conf_value(relative: str, dotted: str):
     return value
 
 
+def _variant_order(variant: str) -> int:
+    """A variant's place in the tables: VARIANTS' order, a network not listed there last."""
+    return VARIANTS.index(variant) if variant in VARIANTS else len(VARIANTS)
+
+
 def network_name(model: dict) -> str:
     """The architecture a run's model config describes, blanked or not (a key of VARIANT_NAMES)."""
     network = ("context_free" if model.get("arch") == "pixel_mlp"
@@ -574,7 +579,7 @@ def _gain(a, b) -> str:
 def _sort_key(r: dict):
     base = r.get("base", r["experiment"])
     return (ORDER.index(base) if base in ORDER else 99, base, r["noise"] != "none", r["noise"],
-            r["scenes"]["train"], VARIANTS.index(r.get("variant", "fcn")), r["experiment"])
+            r["scenes"]["train"], _variant_order(r.get("variant", "fcn")), r["experiment"])
 
 
 def main_table(rows: list[dict]) -> list[str]:

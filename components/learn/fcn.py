@@ -181,8 +181,9 @@ class VGG16FCN(nn.Module):
             if scan:  # from pool2 (stride 4)
                 c2 = scaled_channels(VGG16_BLOCKS[1][1], self.width)
                 self.scan_local = nn.Sequential(nn.Conv2d(c2, scan, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(scan))
-            crop = CROP_FEATURES if self.crop_size else 0
-            self.head = nn.Sequential(nn.Linear(h + k + 5 * scan + crop, h), nn.ReLU(inplace=True),
+            # with the patch this head is replaced by a wider one after the others are drawn (below); built
+            # here all the same, so that the backbone's draws are those of the model without the patch
+            self.head = nn.Sequential(nn.Linear(h + k + 5 * scan, h), nn.ReLU(inplace=True),
                                       nn.BatchNorm1d(h), nn.Linear(h, 1))
         elif self.pixel_path:
             h = self.pixel_hidden
@@ -192,6 +193,9 @@ class VGG16FCN(nn.Module):
                                       nn.Conv2d(h, 1, 1))
         self._init_weights()
         if self.crop_size:  # built after the other weights are drawn: those stay as without it
+            h = self.pixel_hidden
+            self.head = nn.Sequential(nn.Linear(h + k + 5 * self.scan_channels + CROP_FEATURES, h),
+                                      nn.ReLU(inplace=True), nn.BatchNorm1d(h), nn.Linear(h, 1))
             self.crop = oriented_patch_cnn(self.crop_size)
             for module in self.crop.modules():
                 if isinstance(module, nn.Conv2d):
@@ -456,13 +460,16 @@ def oriented_patch_cnn(size: int) -> nn.Sequential:
 def oriented_depth_patches(depth: Tensor, mask: Tensor, theta: Tensor, size: int) -> Tensor:
     """depth [B, H, W] metres (0 = no return), mask [B, H, W] (P proposal pixels), theta [P] rad ->
     [P, 2, S, S]: around each proposal pixel (in mask order), the nearest pixels on axes (cos theta, sin theta)
-    and (-sin theta, cos theta) in (u, v), one pixel apart; channel 0 their depth minus the proposal's,
-    clipped to +-CROP_DEPTH_RANGE and scaled to +-1 (0 where there is no return), channel 1 1 where a pixel
-    is inside the image and has a return, else 0."""
+    and (-sin theta, cos theta) in (u, v), one pixel apart, at whole offsets -S//2 .. S - 1 - S//2 (the
+    proposal's own pixel at [S//2, S//2]; half offsets would land on .5 at theta = 0 and read every other
+    pixel twice); channel 0 their depth minus the proposal's, clipped to +-CROP_DEPTH_RANGE and scaled to +-1
+    (0 where there is no return), channel 1 1 where a pixel is inside the image and has a return (and so has
+    the proposal's), else 0. Positions in float32 whatever the depth's dtype."""
     h, w = depth.shape[-2:]
     index = mask.nonzero()  # [P, 3] (batch, v, u), the order of _gather
-    offsets = torch.arange(size, dtype=depth.dtype, device=depth.device) - (size - 1) / 2  # [S]
+    offsets = (torch.arange(size, device=depth.device) - size // 2).to(torch.float32)  # [S]
     along, across = offsets[None, :], offsets[:, None]  # [1, S] columns along the closing axis, [S, 1] rows
+    theta = theta.to(torch.float32)
     cos_t, sin_t = torch.cos(theta)[:, None, None], torch.sin(theta)[:, None, None]  # [P, 1, 1]
     u = torch.round(index[:, 2, None, None] + cos_t * along - sin_t * across).long()  # [P, S, S]
     v = torch.round(index[:, 1, None, None] + sin_t * along + cos_t * across).long()
@@ -470,7 +477,7 @@ def oriented_depth_patches(depth: Tensor, mask: Tensor, theta: Tensor, size: int
     flat = (index[:, 0, None, None] * h + v.clamp(0, h - 1)) * w + u.clamp(0, w - 1)  # [P, S, S]
     values = depth.reshape(-1)[flat]  # [P, S, S]
     centre = depth[index[:, 0], index[:, 1], index[:, 2]][:, None, None]  # [P, 1, 1]
-    valid = inside & (values > 0)
+    valid = inside & (values > 0) & (centre > 0)
     relative = ((values - centre).clamp(-CROP_DEPTH_RANGE, CROP_DEPTH_RANGE) / CROP_DEPTH_RANGE) * valid
     return torch.stack([relative, valid.to(depth.dtype)], dim=1)
 

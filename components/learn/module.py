@@ -257,14 +257,22 @@ class ReachabilityModule(L.LightningModule):
             os.replace(tmp, self.resume_file)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
+        # the global generators too: a model that draws in training (model.context_dropout) goes on with the
+        # draws a run never stopped would have made (the default model draws nothing after its initialisation)
         checkpoint["reachfcn"] = {"history": self.history, "best_epoch": self.best_epoch,
-                                  "best_state": self.best_state}
+                                  "best_state": self.best_state, "rng_cpu": torch.get_rng_state(),
+                                  **({"rng_cuda": torch.cuda.get_rng_state_all()} if torch.cuda.is_initialized()
+                                     else {})}
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         state = checkpoint.get("reachfcn") or {}
         self.history = list(state.get("history", []))
         self.best_epoch = state.get("best_epoch")
         self.best_state = state.get("best_state")
+        if state.get("rng_cpu") is not None:
+            torch.set_rng_state(state["rng_cpu"])
+        if state.get("rng_cuda") is not None and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(state["rng_cuda"])
 
     def _improves(self, value) -> bool:
         if value is None or math.isnan(value):

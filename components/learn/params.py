@@ -84,7 +84,8 @@ class TrainParams:
         if self.scan_channels and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
             raise ValueError("model.scan_channels > 0 needs arch vgg16_fcn with model.pixel_path=true and "
                              "model.proposal_pixels=true (model=fcn_pixel)")
-        if isinstance(self.crop_size, bool) or self.crop_size < 0 or 0 < self.crop_size < 4:
+        if isinstance(self.crop_size, bool) or int(self.crop_size) != self.crop_size or self.crop_size < 0 \
+                or 0 < self.crop_size < 4:
             raise ValueError(f"model.crop_size must be 0 (off) or an integer >= 4, got {self.crop_size!r}")
         if self.crop_size and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
             raise ValueError("model.crop_size > 0 needs arch vgg16_fcn with model.pixel_path=true and "

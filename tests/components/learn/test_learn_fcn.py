@@ -232,6 +232,32 @@ def test_oriented_depth_patches_read_along_the_roll_and_flag_missing_pixels():
     assert clipped.max() == 1.0 and clipped[2, 2] == 0  # clipped at +-CROP_DEPTH_RANGE
 
 
+def test_even_patches_read_every_pixel_once_with_the_proposal_at_their_centre():
+    from components.learn.fcn import CROP_DEPTH_RANGE, oriented_depth_patches
+
+    depth = 1.0 + 0.001 * torch.arange(20.0)[None, None, :].expand(1, 20, 20)  # depth grows 1 mm a column
+    for u in (10, 11):  # both parities
+        mask = torch.zeros(1, 20, 20, dtype=torch.bool)
+        mask[0, 10, u] = True
+        for theta in (0.0, torch.pi / 2):
+            patch = oriented_depth_patches(depth, mask, torch.tensor([theta]), 8)[0, 0] * CROP_DEPTH_RANGE * 1000
+            line = patch[4] if theta == 0.0 else -patch[:, 4]  # along +u at theta 0; +u is the rows' -v side at pi / 2
+            assert torch.allclose(line, torch.arange(-4.0, 4.0), atol=1e-3), (u, theta, line)
+
+
+def test_a_crop_model_starts_from_the_default_models_backbone():
+    from components.learn.fcn import build_model
+
+    config = {"in_channels": 8, "width": 0.125, "pixel_path": True, "context_channels": 2, "pixel_hidden": 8,
+              "proposal_pixels": True}
+    torch.manual_seed(0)
+    plain = build_model(config).state_dict()
+    torch.manual_seed(0)
+    crop = build_model({**config, "crop_size": 12}).state_dict()
+    shared = [name for name in plain if not name.startswith("head.")]
+    assert shared and all(torch.equal(plain[name], crop[name]) for name in shared)
+
+
 def test_crop_path_trains_and_is_configurable():
     from components.learn.fcn import CROP_FEATURES, build_model
 

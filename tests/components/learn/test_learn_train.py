@@ -259,6 +259,21 @@ def test_a_resumed_fit_gives_the_weights_of_one_never_stopped(scenes, val_scenes
     assert state_dict_to_bytes(again.state_dict) == state_dict_to_bytes(straight.state_dict)
 
 
+def test_a_resumed_fit_with_context_dropout_gives_the_weights_of_one_never_stopped(scenes, val_scenes, tmp_path):
+    # the dropout draws from the global generator in every step: the checkpoint carries its state
+    params = dict(arch="vgg16_fcn", pixel_path=True, proposal_pixels=True, context_channels=4, context_dropout=0.5)
+    straight = train_fcn(*scenes, small_params(max_epochs=3, **params), tmp_path / "straight", val=val_scenes)
+    resume = tmp_path / "resume"
+    resume.mkdir()
+    train_fcn(*scenes, small_params(max_epochs=2, **params), tmp_path / "stopped", val=val_scenes, resume_dir=resume)
+    resumed = train_fcn(*scenes, small_params(max_epochs=3, **params), tmp_path / "resumed", val=val_scenes,
+                        resume_dir=resume)
+    assert state_dict_to_bytes(resumed.state_dict) == state_dict_to_bytes(straight.state_dict)
+    plain = train_fcn(*scenes, small_params(max_epochs=3, **{**params, "context_dropout": 0.0}), tmp_path / "plain",
+                      val=val_scenes)
+    assert state_dict_to_bytes(plain.state_dict) != state_dict_to_bytes(straight.state_dict)  # the option acts
+
+
 def test_epoch_orders_differ_and_depend_on_seed_and_epoch_only():
     from components.learn.module import EpochShuffle
 
