@@ -30,11 +30,11 @@ SEED = {
 # Rows with no figure of their own in the seed's table, and the row they are compared with.
 ORDER = ["tabletop_mugs", "tabletop_mugs_blind", "tabletop_mugs_untargeted", "box_mugs", "mixed_mugs",
          "tabletop_bottles", "tabletop_bottles_anyfree", "tabletop_3dnet", "varied_tabletop", "varied_box"]
-# Model variants of a row: the full models and the two baselines they must beat.
-# the path-channel networks: the default and its options (an oriented depth patch, context dropout); each pairs
-# with the default's baselines, which have no context to add them to
+# The path-channel networks: the default and its options (an oriented depth patch, context dropout); each pairs
+# with the default's baselines, which have no context to add them to.
 _PATH_NETWORKS = ("fcn_pixel_ik_path", "fcn_pixel_crop_ik_path", "fcn_pixel_cdrop_ik_path",
                   "fcn_pixel_crop_cdrop_ik_path")
+# Model variants of a row: the full models and the two baselines they must beat.
 VARIANTS = ("fcn", "fcn_pixel", "fcn_pixel_points", "fcn_pixel_scans", "fcn_pixel_points_scans", "fcn_pixel_ik",
             *_PATH_NETWORKS, "context_free", "context_free_points", "context_free_ik", "context_free_ik_path", "blind")
 BASELINES = ("context_free", "blind")

@@ -131,19 +131,16 @@ class VGG16FCN(nn.Module):
         self.scan_channels, self.scan_spread = int(scan_channels), int(scan_spread)
         if self.scan_channels < 0 or self.scan_spread < 0:
             raise ValueError(f"scan_channels and scan_spread must be >= 0, got {scan_channels}, {scan_spread}")
-        if self.scan_channels and not (self.pixel_path and self.proposal_pixels):
-            raise ValueError("scan_channels > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
         self.reason_classes = _check_reason_classes(reason_classes, self.proposal_pixels)
         if isinstance(crop_size, bool) or int(crop_size) != crop_size or crop_size < 0 or 0 < crop_size < 4:
             raise ValueError(f"crop_size must be 0 (off) or an integer >= 4, got {crop_size!r}")
         self.crop_size = int(crop_size)
-        if self.crop_size and not (self.pixel_path and self.proposal_pixels):
-            raise ValueError("crop_size > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
         if isinstance(context_dropout, bool) or not 0 <= context_dropout < 1:
             raise ValueError(f"context_dropout must be in [0, 1) (0 = off), got {context_dropout!r}")
         self.context_dropout = float(context_dropout)
-        if self.context_dropout and not (self.pixel_path and self.proposal_pixels):
-            raise ValueError("context_dropout > 0 needs pixel_path=True and proposal_pixels=True (the head's context)")
+        for option in ("scan_channels", "crop_size", "context_dropout"):  # each extends the proposal pixels' head
+            if getattr(self, option) and not (self.pixel_path and self.proposal_pixels):
+                raise ValueError(f"{option} > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
         features = self.in_channels + (2 if self.point_features else 0)
         if self.proposal_pixels and not self.pixel_path:
             raise ValueError("proposal_pixels needs pixel_path=True")
@@ -192,26 +189,19 @@ class VGG16FCN(nn.Module):
             self.head = nn.Sequential(nn.Conv2d(h + k, h, 1), nn.ReLU(inplace=True), nn.BatchNorm2d(h),
                                       nn.Conv2d(h, 1, 1))
         self._init_weights()
+        # what the proposal pixels' heads read: the pixel path, the context (K), the scans' 5 S, the patch's features
+        h = self.pixel_hidden
+        joined = h + k + 5 * self.scan_channels + (CROP_FEATURES if self.crop_size else 0)
         if self.crop_size:  # built after the other weights are drawn: those stay as without it
-            h = self.pixel_hidden
-            self.head = nn.Sequential(nn.Linear(h + k + 5 * self.scan_channels + CROP_FEATURES, h),
-                                      nn.ReLU(inplace=True), nn.BatchNorm1d(h), nn.Linear(h, 1))
+            self.head = nn.Sequential(nn.Linear(joined, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h), nn.Linear(h, 1))
             self.crop = oriented_patch_cnn(self.crop_size)
-            for module in self.crop.modules():
-                if isinstance(module, nn.Conv2d):
-                    nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
-                    nn.init.zeros_(module.bias)
+            kaiming_init_convs(self.crop)
         if self.reason_classes:  # built after the other weights are drawn: those stay as without it
-            h = self.pixel_hidden
-            joined = h + k + 5 * self.scan_channels + (CROP_FEATURES if self.crop_size else 0)
             self.reason_head = nn.Sequential(nn.Linear(joined, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h),
                                              nn.Linear(h, self.reason_classes))
 
     def _init_weights(self) -> None:
-        for module in self.modules():
-            if isinstance(module, nn.Conv2d):
-                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
-                nn.init.zeros_(module.bias)
+        kaiming_init_convs(self)
         # FCN-8s: skip scores start at zero so training begins from the coarse (pool5) prediction.
         for score in (self.score_pool3, self.score_pool4):
             nn.init.zeros_(score.weight)
@@ -320,10 +310,7 @@ class PixelMLP(nn.Module):
             c_in = self.hidden
         self.body = nn.Sequential(*body)
         self.out = nn.Conv2d(self.hidden, 1, 1)
-        for module in self.modules():
-            if isinstance(module, nn.Conv2d):
-                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
-                nn.init.zeros_(module.bias)
+        kaiming_init_convs(self)
 
     def config(self) -> dict:
         config = {"arch": "pixel_mlp", "in_channels": self.in_channels, "hidden": self.hidden, "layers": self.layers}
@@ -441,6 +428,14 @@ def _running_max(x: Tensor, dim: int, towards_end: bool) -> Tensor:
         x = torch.maximum(x, moved)
         shift *= 2
     return x
+
+
+def kaiming_init_convs(module: nn.Module) -> None:
+    """Every Conv2d under `module`, in module order: He-normal weights (fan out, ReLU), zero biases."""
+    for conv in module.modules():
+        if isinstance(conv, nn.Conv2d):
+            nn.init.kaiming_normal_(conv.weight, mode="fan_out", nonlinearity="relu")
+            nn.init.zeros_(conv.bias)
 
 
 def oriented_patch_cnn(size: int) -> nn.Sequential:

@@ -81,20 +81,15 @@ class TrainParams:
         if self.scan_channels < 0 or self.scan_spread < 0:
             raise ValueError(f"model.scan_channels and model.scan_spread must be >= 0, got "
                              f"{self.scan_channels}, {self.scan_spread}")
-        if self.scan_channels and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
-            raise ValueError("model.scan_channels > 0 needs arch vgg16_fcn with model.pixel_path=true and "
-                             "model.proposal_pixels=true (model=fcn_pixel)")
         if isinstance(self.crop_size, bool) or int(self.crop_size) != self.crop_size or self.crop_size < 0 \
                 or 0 < self.crop_size < 4:
             raise ValueError(f"model.crop_size must be 0 (off) or an integer >= 4, got {self.crop_size!r}")
-        if self.crop_size and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
-            raise ValueError("model.crop_size > 0 needs arch vgg16_fcn with model.pixel_path=true and "
-                             "model.proposal_pixels=true (model=fcn_pixel)")
         if isinstance(self.context_dropout, bool) or not 0 <= self.context_dropout < 1:
             raise ValueError(f"model.context_dropout must be in [0, 1) (0 = off), got {self.context_dropout!r}")
-        if self.context_dropout and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
-            raise ValueError("model.context_dropout > 0 needs arch vgg16_fcn with model.pixel_path=true and "
-                             "model.proposal_pixels=true (model=fcn_pixel)")
+        for option in ("scan_channels", "crop_size", "context_dropout"):  # each extends the proposal pixels' head
+            if getattr(self, option) and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
+                raise ValueError(f"model.{option} > 0 needs arch vgg16_fcn with model.pixel_path=true and "
+                                 "model.proposal_pixels=true (model=fcn_pixel)")
         if self.arch == "vgg16_fcn" and not self.pixel_path and (self.context_channels != 1 or self.proposal_pixels):
             raise ValueError("model.context_channels > 1 and model.proposal_pixels need model.pixel_path=true")
 
