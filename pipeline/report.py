@@ -30,8 +30,8 @@ SEED = {
 # Rows with no figure of their own in the seed's table, and the row they are compared with.
 ORDER = ["tabletop_mugs", "tabletop_mugs_blind", "tabletop_mugs_untargeted", "box_mugs", "mixed_mugs",
          "tabletop_bottles", "tabletop_bottles_anyfree", "tabletop_3dnet", "varied_tabletop", "varied_box"]
-# The path-channel networks: the default and its options (an oriented depth patch, context dropout); each pairs
-# with the default's baselines, which have no context to add them to.
+# The path-channel networks: with and without context dropout (the default since session 23) and an oriented
+# depth patch; each pairs with the same per-pixel baselines, which have no context to add them to.
 _PATH_NETWORKS = ("fcn_pixel_ik_path", "fcn_pixel_crop_ik_path", "fcn_pixel_cdrop_ik_path",
                   "fcn_pixel_crop_cdrop_ik_path")
 # Model variants of a row: the full models and the two baselines they must beat.
@@ -296,11 +296,14 @@ def _dependent(row: dict | None) -> dict | None:
     return None if row is None else row["metrics"].get("scene_dependent")
 
 
-def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]]:
+def baseline_checks(row: dict, rows: list[dict], load=None) -> list[tuple[str, bool | None]]:
     """What a verdict needs beyond the seed's figures, each (what, holds; None = not measured): the full
     model beats its context-free and its blanked baseline (and, for a path-channel model, the per-pixel model
     with the same path channels) on the scene-dependent proposals by more than TWIN_LEVEL points (the
-    replicates' spread) and clears the majority class by MAJORITY_MARGIN points."""
+    replicates' spread), with the 95% interval of that lead above 0 where both runs' test proposals can be read
+    (load(row) -> its proposal vectors, proposal_vectors by default), and clears the majority class by
+    MAJORITY_MARGIN points."""
+    load = load or proposal_vectors
     mine = _dependent(row)
     rivals = [(f"the {VARIANT_NAMES[variant]} baseline", _baseline_variant(row, variant)) for variant in BASELINES]
     twin = PATH_TWIN_OF.get(row.get("network", row.get("variant")))
@@ -314,9 +317,17 @@ def baseline_checks(row: dict, rows: list[dict]) -> list[tuple[str, bool | None]
         if mine is None or theirs is None or mine.get("accuracy") is None or theirs.get("accuracy") is None:
             checks.append((what + (" (no such run)" if other is None else " (no scene-dependent proposals)"), None))
         else:
-            # a lead within the replicates' spread is no finding: it must exceed TWIN_LEVEL points
-            checks.append((what + f" by > {TWIN_LEVEL} points ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])})",
-                           round(100 * (mine["accuracy"] - theirs["accuracy"]), 6) > TWIN_LEVEL))  # 0.5 is not > 0.5
+            # a lead within the replicates' spread is no finding: it must exceed TWIN_LEVEL points, and where both
+            # runs' test proposals can be read, its 95% scene-bootstrap interval must lie above 0 as well
+            ok = round(100 * (mine["accuracy"] - theirs["accuracy"]), 6) > TWIN_LEVEL  # 0.5 is not > 0.5
+            vectors = load(row), load(other)
+            leads = paired_leads(*vectors) if None not in vectors else None
+            interval = ""
+            if leads is not None and leads["sd"] is not None:
+                ok = ok and leads["sd"].low > 0
+                interval = f", 95% interval of the lead {leads['sd'].text()} above 0"
+            checks.append((what + f" by > {TWIN_LEVEL} points ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])}"
+                           f"{interval})", ok))
     majority = (row["metrics"].get("majority") or {}).get("accuracy")
     if majority is None:
         checks.append(("clears the majority class", None))
@@ -704,6 +715,101 @@ def calibration_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+@functools.lru_cache(maxsize=None)
+def _evaluate_vectors(evaluate_path: str) -> dict:
+    """An evaluate artifact's per-proposal vectors (p, reachable, scene; reference where recorded)."""
+    group = _open(evaluate_path)
+    out = {name: np.asarray(group[f"proposals/{name}"][...]) for name in ("p", "reachable", "scene")}
+    try:
+        out["reference"] = np.asarray(group["proposals/reference"][...], dtype=bool)
+    except KeyError:
+        out["reference"] = None
+    return out
+
+
+def proposal_vectors(row: dict) -> dict | None:
+    """A row's test proposals from its evaluate artifact (None without one, or where its store is gone)."""
+    evaluate = next((t for t in row.get("tasks", ()) if t["stage"] == "evaluate"), None)
+    if evaluate is None:
+        return None
+    try:
+        return _evaluate_vectors(evaluate["path"])
+    except (FileNotFoundError, KeyError):
+        return None
+
+
+def paired_leads(mine: dict, theirs: dict) -> dict | None:
+    """{"all": lead, "sd": lead or None} of one model's proposal vectors over another's (accuracy at p = 0.5,
+    components/evaluate/paired.py); None where they are not the same test proposals and labels."""
+    from components.evaluate.paired import paired_lead
+
+    y, scene = np.asarray(mine["reachable"], dtype=bool), np.asarray(mine["scene"])
+    if len(theirs["reachable"]) != len(y) or not (np.array_equal(np.asarray(theirs["reachable"], dtype=bool), y)
+                                               and np.array_equal(np.asarray(theirs["scene"]), scene)):
+        return None
+    right_a, right_b = (np.asarray(mine["p"]) >= 0.5) == y, (np.asarray(theirs["p"]) >= 0.5) == y
+    reference = mine["reference"]
+    return {"all": paired_lead(right_a, right_b, scene),
+            "sd": None if reference is None else paired_lead(right_a, right_b, scene, reference != y)}
+
+
+# The comparisons of the paired table: (column title, the baseline's variant for a full row, None: no such baseline)
+PAIRED_BASELINES = (("per-pixel twin", lambda r: PATH_TWIN_OF.get(r.get("network"))),
+                    ("blanked", lambda r: "blind"),
+                    ("context-free", lambda r: _baseline_variant(r, "context_free")))
+
+
+def paired_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str], list[str]]:
+    """Per full model: its accuracy lead over each baseline on the same test proposals, overall and on the
+    scene-dependent ones, with a 95% scene-bootstrap interval (components/evaluate/paired.py); bold where the
+    interval excludes 0. One summary line per comparison. load(row) -> its proposal vectors (injected by tests)."""
+    titles = [t for t, _ in PAIRED_BASELINES]
+    lines = ["| experiment | model | noise | train scenes, epochs | "
+             + " | ".join(f"over {t}: all | over {t}: scene-dep." for t in titles) + " |",
+             "|---|---|---|---:|" + "---|---|" * len(titles)]
+    tally = {(t, part): [0, 0, 0] for t in titles for part in ("all", "sd")}  # [above 0, below 0, measured]
+    for r in rows:
+        if _is_baseline(r):
+            continue
+        mine = load(r)
+        if mine is None:
+            continue
+        cells = []
+        for title, variant_of in PAIRED_BASELINES:
+            variant = variant_of(r)
+            other = find_variant(rows, r, variant) if variant else None
+            theirs = load(other) if other is not None else None
+            if variant is None:
+                cells += ["-", "-"]
+                continue
+            if theirs is None:
+                cells += ["no run", "no run"]
+                continue
+            leads = paired_leads(mine, theirs)
+            if leads is None:
+                cells += ["other proposals", "other proposals"]
+                continue
+            for part in ("all", "sd"):
+                lead = leads[part]
+                if lead is None:
+                    cells.append("n/a")
+                    continue
+                counts = tally[(title, part)]
+                counts[2] += 1
+                counts[0] += lead.sign > 0
+                counts[1] += lead.sign < 0
+                cells.append(f"**{lead.text()}**" if lead.sign else lead.text())
+        lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | {r['scenes']['train']}, {r['epochs']} | "
+                     + " | ".join(cells) + " |")
+    summary = []
+    for (title, part), (above, below, measured) in tally.items():
+        if measured:
+            where = "overall" if part == "all" else "on the scene-dependent proposals"
+            summary.append(f"- over its {title}, {where}: ahead with 95% confidence in {above} of {measured} rows, "
+                           f"behind in {below}, level (the interval holds 0) in {measured - above - below}")
+    return lines, summary
+
+
 def spread_table(rows: list[dict]) -> list[str]:
     """Rows trained again from another initialisation and batch order (`+train.replicate=N`): per setting,
     the replicates' accuracies overall and on the scene-dependent subset, and whether the full model's
@@ -742,13 +848,14 @@ def spread_table(rows: list[dict]) -> list[str]:
 # Issue 10's goals: table columns, each of parts (name, target in points, strict: above rather than at least,
 # signed: the value is a difference of two models).
 GOAL_SD_MIN = 100  # the scene-dependent goals apply to rows with at least this many scene-dependent test proposals
+CONTEXT_GAIN_GOAL = "context gain >= 25"
 GOALS = (
     ("beats context-free: all / scene-dep.", (("beats context-free overall", 0.0, True, True),
                                               ("beats context-free on the scene-dependent proposals", 0.0, True, True))),
     ("new protocol: image gain / lead over context-free (>= 10)", (("image gain >= 10 (new protocol)", 10.0, False, True),
                                                                    ("lead over context-free >= 10 (new protocol)", 10.0, False, True))),
     (f"scene-dep. accuracy (>= 85) / context gain (>= 25), rows with >= {GOAL_SD_MIN}",
-     (("scene-dependent accuracy >= 85", 85.0, False, False), ("context gain >= 25", 25.0, False, True))),
+     (("scene-dependent accuracy >= 85", 85.0, False, False), (CONTEXT_GAIN_GOAL, 25.0, False, True))),
     ("calibrated test safety (>= 93 at a 95 target)", (("calibrated test safety >= 93", 93.0, False, False),)),
     ("tabletop_3dnet: over the majority (>= 10) / recall (>= 50)", (("tabletop_3dnet over the majority >= 10", 10.0, False, True),
                                                                     ("tabletop_3dnet recall >= 50", 50.0, False, False))),
@@ -798,12 +905,22 @@ def _goal_values(r: dict, rows: list[dict]) -> list[tuple | None]:
     return out
 
 
+def _context_gain_ceiling(r: dict, rows: list[dict]) -> float | None:
+    """The largest context gain any model could show on r's scene-dependent proposals (points): 100 minus its
+    context-free baseline's accuracy there (None without that baseline)."""
+    cf = find_variant(rows, r, _baseline_variant(r, "context_free"))
+    cf_dep = (_dependent(cf) or {}).get("accuracy") if cf else None
+    return None if cf_dep is None else 100 * (1 - cf_dep)
+
+
 def goal_table(rows: list[dict]) -> tuple[list[str], list[str]]:
     """Per full model: issue 10's goals, met or not, with the measured value ("-" where a goal does not apply,
-    n/a where a run it needs is missing); and one summary line per goal."""
+    n/a where a run it needs is missing); and one summary line per goal. A context gain that not even a perfect
+    model could reach (its baseline already right on more than 75% of those proposals) says so."""
     lines = ["| experiment | model | noise | train scenes, epochs | " + " | ".join(c for c, _ in GOALS) + " |",
              "|---|---|---|---:|" + "---|" * len(GOALS)]
     tally: dict[str, list[int]] = {name: [0, 0] for _, parts in GOALS for name, *_ in parts}  # [met, measured]
+    out_of_reach = 0  # rows whose context-gain goal exceeds its ceiling
     for r in rows:
         if _is_baseline(r) or r["experiment"].endswith("_untargeted"):
             continue
@@ -821,12 +938,20 @@ def goal_table(rows: list[dict]) -> tuple[list[str], list[str]]:
                 tally[name][0] += int(met)
                 tally[name][1] += 1
                 shown = value if isinstance(value, str) else f"{value:+.1f}" if signed else f"{value:.1f}"
+                if name == CONTEXT_GAIN_GOAL and not met:
+                    ceiling = _context_gain_ceiling(r, rows)
+                    if ceiling is not None and ceiling < target:
+                        out_of_reach += 1
+                        shown += f" (out of reach: at most +{ceiling:.1f}, the baseline's {100 - ceiling:.1f})"
                 texts.append(f"{'met' if met else '**not met**'} {shown}")
             cells.append(" / ".join(texts))
         lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | {r['scenes']['train']}, {r['epochs']} | "
                      + " | ".join(cells) + " |")
-    summary = [f"- {name}: met in {met} of {measured} rows where measured" for name, (met, measured) in tally.items()
-               if measured]
+    summary = [f"- {name}: met in {met} of {measured} rows where measured"
+               + (f"; out of reach in {out_of_reach} of the rest (the context-free baseline is right on more than "
+                  f"75% of their scene-dependent proposals, so no model can lead it by 25)"
+                  if name == CONTEXT_GAIN_GOAL and out_of_reach else "")
+               for name, (met, measured) in tally.items() if measured]
     return lines, summary
 
 
@@ -1043,12 +1168,12 @@ def protocol_notes(rows: list[dict]) -> list[str]:
     return out
 
 
-def _section(title: str, intro: str | None, table: list[str]) -> list[str]:
-    """A report section: its heading, an optional paragraph and a table, or nothing when the table has no
-    rows (a header and its rule line only)."""
+def _section(title: str, intro: str | None, table: list[str], footer: list[str] = ()) -> list[str]:
+    """A report section: its heading, an optional paragraph, a table and footer lines (a summary), or nothing
+    when the table has no rows (a header and its rule line only)."""
     if len(table) <= 2:
         return []
-    return [f"## {title}", "", *([intro, ""] if intro else []), *table, ""]
+    return [f"## {title}", "", *([intro, ""] if intro else []), *table, "", *([*footer, ""] if footer else [])]
 
 
 def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list[str]) -> str:
@@ -1062,7 +1187,8 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
     lines += main_table(rows)
     lines += ["", f"A verdict \"beats the seed\" stands only where the full model also beats its context-free and its "
               f"depth-blanked baseline (and a path-channel model its per-pixel twin with the same path channels) on "
-              f"the scene-dependent test proposals by more than {TWIN_LEVEL} points (the replicates' spread) and "
+              f"the scene-dependent test proposals by more than {TWIN_LEVEL} points (the replicates' spread), the "
+              f"95% interval of that lead (a paired bootstrap over the test scenes) above 0, and "
               f"clears the majority class by "
               f"{MAJORITY_MARGIN:.0f} points, in every replicate of the setting where there are several "
               f"(`+train.replicate`); otherwise the verdict says which of these fails or was not measured. A verdict "
@@ -1105,22 +1231,29 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
         "same scenes and labels). Image gain: full minus blanked accuracy, each replicate against its own "
         "blanked twin; context gain: full minus context-free accuracy on the scene-dependent proposals. A "
         "gain smaller than the range of the replicates is not a finding.", spread_table(rows))
-    goals, goal_summary = goal_table(rows)
-    if len(goals) > 2:
-        lines += _section(
-            "The goals of issue 10, met or not",
-            "Each full model against the goals it is held to: it beats its context-free baseline (accuracy at "
-            "p = 0.5, points) overall and on the scene-dependent proposals; on the new protocol (varied_*) it "
-            "beats the blanked and the context-free baselines by 10 points; where a row has at least "
-            f"{GOAL_SD_MIN} scene-dependent test proposals, 85% accuracy on them and a context gain of 25 points; "
-            "a calibrated threshold (target 0.95, chosen on validation scenes of unseen objects) reaches 0.93 "
-            "test safety (\"no threshold\": none reaches the target on the validation scenes, not met); "
-            "tabletop_3dnet clears its majority class by 10 points with a recall of 50%. \"-\": the goal does not apply; n/a: a run it "
-            "needs (a baseline trained alike) is missing. What was tried where a goal is not met (width, "
-            "resolution, scenes, epochs, loss weighting, schedules, weight averaging and decay, corpus size, "
-            "input channels), what the learning curve predicts and which setting should reach it on a GPU "
-            "(`scale=paper`: 640x480, full width) are in docs/experiments.md.",
-            [*goals, "", *goal_summary])
+    lines += _section(
+        "Leads over the baselines, with 95% intervals",
+        "Each full model against each baseline on the same test proposals: accuracy at p = 0.5, full minus "
+        "baseline in points, with the 95% interval of a paired bootstrap over the test scenes (2,000 "
+        "resamples of whole scenes, so that the proposals of one scene count as one draw; "
+        "components/evaluate/paired.py). Bold: the interval excludes 0. The interval covers which test "
+        "scenes were drawn, not the training's own randomness (initialisation, batch order): the replicates "
+        "above measure that, and a lead must clear both.",
+        *paired_table(rows))
+    lines += _section(
+        "The goals of issue 10, met or not",
+        "Each full model against the goals it is held to: it beats its context-free baseline (accuracy at "
+        "p = 0.5, points) overall and on the scene-dependent proposals; on the new protocol (varied_*) it "
+        "beats the blanked and the context-free baselines by 10 points; where a row has at least "
+        f"{GOAL_SD_MIN} scene-dependent test proposals, 85% accuracy on them and a context gain of 25 points; "
+        "a calibrated threshold (target 0.95, chosen on validation scenes of unseen objects) reaches 0.93 "
+        "test safety (\"no threshold\": none reaches the target on the validation scenes, not met); "
+        "tabletop_3dnet clears its majority class by 10 points with a recall of 50%. \"-\": the goal does not apply; n/a: a run it "
+        "needs (a baseline trained alike) is missing. What was tried where a goal is not met (width, "
+        "resolution, scenes, epochs, loss weighting, schedules, weight averaging and decay, corpus size, "
+        "input channels), what the learning curve predicts and which setting should reach it on a GPU "
+        "(`scale=paper`: 640x480, full width) are in docs/experiments.md.",
+        *goal_table(rows))
     lines += learning_curve_section(rows, out, figures_dir)
     remarks = notes(rows)
     if remarks:

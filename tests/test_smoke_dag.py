@@ -334,7 +334,7 @@ def test_report_is_generated_from_the_manifest(smoke, tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[7] == f"{100 * manifest['metrics']['accuracy']:.1f}"  # the accuracy is the manifest's
     # one figure per row, its settings tagged in the name
-    assert len(list((tmp_path / "docs" / "img" / "results").glob("prediction_smoke_fcn_pixel_ik_path_none_6_*.png"))) == 1
+    assert len(list((tmp_path / "docs" / "img" / "results").glob("prediction_smoke_fcn_pixel_cdrop_ik_path_none_6_*.png"))) == 1
     missing = subprocess.run([sys.executable, "-m", "pipeline.report", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "neither a manifest.json nor a folder" in missing.stderr

@@ -89,7 +89,7 @@ class TrainParams:
         for option in ("scan_channels", "crop_size", "context_dropout"):  # each extends the proposal pixels' head
             if getattr(self, option) and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
                 raise ValueError(f"model.{option} > 0 needs arch vgg16_fcn with model.pixel_path=true and "
-                                 "model.proposal_pixels=true (model=fcn_pixel)")
+                                 f"model.proposal_pixels=true (model=fcn_pixel), or model.{option}=0")
         if self.arch == "vgg16_fcn" and not self.pixel_path and (self.context_channels != 1 or self.proposal_pixels):
             raise ValueError("model.context_channels > 1 and model.proposal_pixels need model.pixel_path=true")
 

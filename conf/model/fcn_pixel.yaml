@@ -20,6 +20,11 @@ path_channels: true  # needs ik_channels (the path ends in each goal's IK soluti
 # the robot's spheres from the visible surfaces (4 more channels; the default since session 17,
 # docs/experiments.md). false: the 8 path channels of sessions 14-16. Read only with path_channels.
 path_clearance: true
-# Options, off unless set on the command line (docs/experiments.md, session 22): model.crop_size=20 (each
-# proposal's depth patch on the gripper's axes, through a small CNN into the head), model.context_dropout=0.5
-# (each proposal's context zeroed with that chance in training; lifted the Kinect row's scene-dependent accuracy).
+# Each proposal's context (the FCN's 16 channels at its pixel) zeroed with this chance in training, so that the
+# head cannot lean on the context where the proposal's own values decide (the default since session 23): level
+# overall and higher on the scene-dependent proposals on every row measured, e.g. tabletop_mugs with Kinect
+# noise 81.1 / 84.5 -> 85.8 / 87.3, tabletop_bottles with Kinect noise 70.0 / 70.6 -> 76.5 / 73.5, two
+# replicates each (docs/experiments.md, sessions 22-23). 0: no dropout (the default model of sessions 20-22).
+context_dropout: 0.5
+# Option, off unless set on the command line (docs/experiments.md, session 22): model.crop_size=20 (each
+# proposal's depth patch on the gripper's axes, through a small CNN into the head).

@@ -1,4 +1,6 @@
 """The report's generated notes, on synthetic rows (the smoke DAG test covers reading real manifests)."""
+import numpy as np
+
 from pipeline.report import notes, protocol_differences
 
 
@@ -241,6 +243,18 @@ def test_goal_table_says_which_goal_each_row_meets():
     assert cells[2] == "**not met** 78.0 / met +28.0"  # 150 scene-dependent proposals: the 85% and +25 goals apply
     assert cells[3] == "**not met** no threshold" and cells[4] == "-"  # not tabletop_3dnet
     assert "- image gain >= 10 (new protocol): met in 0 of 1 rows where measured" in summary
+    assert "- context gain >= 25: met in 1 of 1 rows where measured" in summary
+    # a baseline right on 80% of the scene-dependent proposals leaves any model at most +20: said so
+    near = varied("fcn_pixel", 0.80, 0.95)
+    lines, summary = goal_table([near, varied("context_free", 0.69, 0.80), varied("blind", 0.73, 0.64)])
+    assert lines[2].split("|")[7].strip() == \
+        "met 95.0 / **not met** +15.0 (out of reach: at most +20.0, the baseline's 80.0)"
+    assert any(line.startswith("- context gain >= 25: met in 0 of 1 rows where measured; out of reach in 1 ")
+               for line in summary)
+    # a gain short of 25 that a better model could reach is only not met
+    lines, summary = goal_table([varied("fcn_pixel", 0.80, 0.70), varied("context_free", 0.69, 0.50)])
+    assert lines[2].split("|")[7].strip() == "**not met** 70.0 / **not met** +20.0"
+    assert not any("out of reach" in line for line in summary)
     # without its baselines a goal is unmeasured (n/a), never met
     lines, summary = goal_table([full])
     assert lines[2].split("|")[5].strip() == "n/a / n/a"
@@ -456,3 +470,74 @@ def test_every_network_of_the_default_model_options_has_a_name_an_order_and_base
     assert network_name({**default, "crop_size": 0, "context_dropout": 0.0}) == "fcn_pixel_ik_path"
     assert network_name({"arch": "pixel_mlp", "ik_channels": True, "path_channels": True}) == "context_free_ik_path"
     assert set(VARIANT_NAMES) <= set(VARIANTS)
+
+
+def test_paired_table_gives_each_lead_its_scene_bootstrap_interval():
+    from pipeline.report import paired_table
+
+    rng = np.random.default_rng(3)
+    scene = np.repeat(np.arange(60), 40)
+    reachable = rng.random(len(scene)) < 0.4
+    reference = reachable.copy()
+    reference[rng.random(len(scene)) < 0.1] ^= True  # a tenth of the proposals decided by the scene
+
+    def predictions(accuracy):  # p on the right side of 0.5 with the given chance
+        right = rng.random(len(scene)) < accuracy
+        return np.where(right == reachable, 0.9, 0.1)
+
+    vectors = {"fcn_pixel_ik_path": predictions(0.97), "context_free_ik_path": predictions(0.80),
+               "blind": predictions(0.97)}
+    rows = []
+    for variant in vectors:
+        row = _variant_row(variant, 0.9, 0.8)
+        row["network"] = "fcn_pixel_ik_path"
+        rows.append(row)
+    rows.append({**_variant_row("context_free_ik", 0.9, 0.8), "network": "context_free_ik"})  # no artifact: no run
+    by_id = {id(r): vectors.get(r["variant"]) for r in rows}
+
+    def load(row):
+        p = by_id[id(row)]
+        return None if p is None else {"p": p, "reachable": reachable, "scene": scene, "reference": reference}
+
+    lines, summary = paired_table(rows, load=load)
+    assert len(lines) == 3  # header, rule, the one full model
+    cells = [c.strip() for c in lines[2].split("|")[5:-1]]
+    assert cells[0].startswith("**+") and cells[0].endswith("]**")  # 97 vs 80 percent: ahead beyond doubt
+    assert not cells[2].startswith("**")  # level with the blanked model (the same accuracy drawn twice)
+    assert cells[4:] == ["no run", "no run"]
+    assert "- over its per-pixel twin, overall: ahead with 95% confidence in 1 of 1 rows, behind in 0, " \
+           "level (the interval holds 0) in 0" in summary
+    # other labels (another test set) are not compared
+    by_id[id(rows[1])] = None
+    other = {"p": vectors["context_free_ik_path"], "reachable": ~reachable, "scene": scene, "reference": reference}
+    lines, _ = paired_table(rows, load=lambda r: other if r is rows[1] else load(r))
+    assert lines[2].split("|")[5].strip() == "other proposals"
+
+
+def test_a_verdict_needs_its_scene_dependent_lead_clear_of_zero_where_the_proposals_can_be_read():
+    from pipeline.report import baseline_checks
+
+    full = _variant_row("fcn_pixel", 0.92, 0.85)
+    rows = [full, _variant_row("context_free", 0.91, 0.80), _variant_row("blind", 0.90, 0.80)]
+    # the metrics alone: +5 points on the scene-dependent proposals holds
+    assert all(ok for _, ok in baseline_checks(full, rows, load=lambda r: None))
+    scene = np.repeat(np.arange(20), 10)
+    reachable = np.zeros(200, dtype=bool)
+    reference = np.ones(200, dtype=bool)  # every proposal scene-dependent
+    few = np.zeros(200)
+    few[::10] = 0.9  # one proposal a scene wrong ...
+
+    def load(row):  # ... for a baseline; the full model wrong on all ten of scene 0
+        p = np.where(scene == 0, 0.9, 0.1) if row is full else few
+        return {"p": p, "reachable": reachable, "scene": scene, "reference": reference}
+
+    checks = baseline_checks(full, rows, load=load)
+    context_free = next(ok for what, ok in checks if "context-free" in what)
+    assert context_free is False  # its 10 errors all in one scene: resampling that scene, the interval holds 0
+    assert any("95% interval of the lead +5.0 [" in what for what, _ in checks)  # 20 errors against 10
+    # the full model right everywhere, every baseline wrong in every scene: the interval clears 0
+    def spread(row):
+        return {"p": np.full(200, 0.1) if row is full else few, "reachable": reachable, "scene": scene,
+                "reference": reference}
+
+    assert all(ok for _, ok in baseline_checks(full, rows, load=spread))
