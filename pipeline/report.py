@@ -755,8 +755,8 @@ def paired_leads(mine: dict, theirs: dict) -> dict | None:
 
 # The comparisons of the paired table: (column title, the baseline's variant for a full row, None: no such baseline)
 PAIRED_BASELINES = (("per-pixel twin", lambda r: PATH_TWIN_OF.get(r.get("network"))),
-                    ("blanked", lambda r: "blind"),
-                    ("context-free", lambda r: _baseline_variant(r, "context_free")))
+                    ("blanked model", lambda r: "blind"),
+                    ("context-free model", lambda r: _baseline_variant(r, "context_free")))
 
 
 def paired_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str], list[str]]:
