@@ -177,7 +177,7 @@ def training_settings(config: dict) -> str:
             default = in_file if in_file is not None else getattr(params_defaults, field)
             value = model.get(key, getattr(params_defaults, field))  # absent: a run made before the key
             if value != default:
-                parts.append(f"path {field} {str(value).lower()}")
+                parts.append(f"path {field.replace('_', ' ')} {str(value).lower()}")
     return ", ".join(parts)
 
 
@@ -323,8 +323,10 @@ def baseline_checks(row: dict, rows: list[dict], load=None) -> list[tuple[str, b
             vectors = load(row), load(other)
             leads = paired_leads(*vectors) if None not in vectors else None
             interval = ""
-            if leads is not None and leads["sd"] is not None:
-                ok = ok and leads["sd"].low > 0
+            if None not in vectors and leads is None:
+                ok, interval = None, "; other test proposals"  # both readable, not the same proposals: unverified
+            elif leads is not None and leads["sd"] is not None:
+                ok = ok and leads["sd"].sign > 0
                 interval = f", 95% interval of the lead {leads['sd'].text()} above 0"
             checks.append((what + f" by > {TWIN_LEVEL} points ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])}"
                            f"{interval})", ok))
@@ -734,7 +736,7 @@ def proposal_vectors(row: dict) -> dict | None:
         return None
     try:
         return _evaluate_vectors(evaluate["path"])
-    except (FileNotFoundError, KeyError):
+    except (OSError, KeyError, ValueError):  # the store gone (FileNotFoundError is an OSError), an array missing
         return None
 
 

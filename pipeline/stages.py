@@ -400,10 +400,8 @@ def encode_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
 def _path_key_params(params: dict) -> dict:
     """path's params: the resolved path-channel settings and whether the depth is blanked, nothing else of the
     model (its width or architecture, a replicate, the per-pixel twin share one scene's path channels)."""
-    from dataclasses import asdict
-
     model = params["model"]
-    return {"model": {"path_channels": asdict(path_channel_params(model)),
+    return {"model": {"path_channels": path_settings(path_channel_params(model)),
                       "blank_depth": bool(model.get("blank_depth", False))}}
 
 
@@ -478,7 +476,21 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
 # components/learn/path_channels.py; absent, PathChannelParams' defaults (8, none, false). Checked whatever
 # model.path_channels says, read only where it is true (the default model's file sets path_clearance, and
 # `model.path_channels=false` must still give the seed's channels).
-PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint", "path_clearance": "clearance"}
+# `+model.path_hole_window=9` (odd pixels; 0 off): holes in the depth image read as the nearest return within that
+# window before the channels are computed (session 23, for the Kinect model's invalidated edges).
+PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint", "path_clearance": "clearance",
+                     "path_hole_window": "hole_window"}
+
+
+def path_settings(path_params) -> dict:
+    """A PathChannelParams as the path key and the train artifact hold it: its fields, less hole_window when off,
+    so that runs made before that option keep their keys and bytes."""
+    from dataclasses import asdict
+
+    settings = asdict(path_params)
+    if not settings["hole_window"]:
+        del settings["hole_window"]
+    return settings
 
 
 def path_channel_params(model: dict):
@@ -487,16 +499,20 @@ def path_channel_params(model: dict):
     from components.learn.path_params import FOOTPRINT_MODES, PathChannelParams
 
     defaults = PathChannelParams()
-    samples, footprint, clearance = (model.get(key, getattr(defaults, field)) for key, field in PATH_CHANNEL_KEYS.items())
+    samples, footprint, clearance, hole_window = (model.get(key, getattr(defaults, field))
+                                                  for key, field in PATH_CHANNEL_KEYS.items())
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4 or samples % 4:
         raise ValueError(f"model.path_samples must be a positive multiple of 4 (the path's 4 parts), got {samples!r}")
     if footprint not in FOOTPRINT_MODES:
         raise ValueError(f"model.path_footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {footprint!r}")
     if not isinstance(clearance, bool):
         raise ValueError(f"model.path_clearance must be true or false, got {clearance!r}")
+    if isinstance(hole_window, bool) or not isinstance(hole_window, int) or hole_window < 0 \
+            or (hole_window and hole_window % 2 == 0):
+        raise ValueError(f"model.path_hole_window must be 0 (off) or an odd number of pixels, got {hole_window!r}")
     if not model.get("path_channels", False):
         return None
-    return PathChannelParams(samples=samples, footprint=footprint, clearance=clearance)
+    return PathChannelParams(samples=samples, footprint=footprint, clearance=clearance, hole_window=hole_window)
 
 
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):
@@ -653,7 +669,7 @@ def train_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     return StageOutput(arrays, {"model": result.model_config, "n_scenes": int(x.shape[0]),
                                 "n_proposals": int(mask.sum()), "n_reachable": int(y[mask].sum()),
                                 "blank_depth": blank_depth, "checkpoint_format": "safetensors",
-                                **({"path_channels": asdict(path_params)} if path_params is not None else {}),
+                                **({"path_channels": path_settings(path_params)} if path_params is not None else {}),
                                 **({"ik_solver": _ik_solver(inputs)} if _reads_ik(params) else {}),
                                 **({"best_epoch": result.best_epoch, "best_metric": keep_best} if keep_best else {}),
                                 **({"epochs_trained": len(result.history), "patience": patience} if patience else {}),

@@ -14,6 +14,7 @@ import numpy as np
 
 BOOTSTRAP_DRAWS = 2000
 BOOTSTRAP_SEED = 0  # fixed, so that a report of the same runs has the same bytes
+MIN_SCENES = 10  # fewer scenes than this: no resampling of them says much, so the lead is never called clear
 
 
 @dataclass(frozen=True)
@@ -28,11 +29,15 @@ class PairedLead:
 
     @property
     def sign(self) -> int:
-        """+1 where the interval lies above 0, -1 where below, 0 where it holds 0."""
+        """+1 where the interval lies above 0, -1 where below, 0 where it holds 0 or rests on fewer than
+        MIN_SCENES scenes (one scene's interval is the lead itself)."""
+        if self.n_scenes < MIN_SCENES:
+            return 0
         return 1 if self.low > 0 else -1 if self.high < 0 else 0
 
     def text(self) -> str:
-        return f"{self.lead:+.1f} [{self.low:+.1f}, {self.high:+.1f}]"
+        scenes = f" ({self.n_scenes} scenes)" if self.n_scenes < MIN_SCENES else ""
+        return f"{self.lead:+.1f} [{self.low:+.1f}, {self.high:+.1f}]{scenes}"
 
 
 def paired_lead(correct_a: np.ndarray, correct_b: np.ndarray, scene: np.ndarray, subset: np.ndarray | None = None,

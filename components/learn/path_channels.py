@@ -73,6 +73,28 @@ def _nearest_surface_over_footprint(pooled, u, v, z, radius, inside, camera):
     return torch.where(seen, near, torch.zeros_like(near)), seen
 
 
+def fill_depth_holes(depth: np.ndarray, window: int) -> np.ndarray:
+    """depth [H, W] (0 = no return) with its holes filled: a pixel without a return that the closing of the
+    returns' mask (a window x window square) covers, i.e. one enclosed by returns within the window, takes the
+    nearest (smallest) depth among the returns in its window; open no-return regions wider than the window (the
+    background beyond a table) stay empty. Nearest, so that a hole at an object's edge reads as the object (the
+    conservative side for clearance)."""
+    from scipy.ndimage import binary_closing, minimum_filter
+
+    depth = np.asarray(depth, dtype=np.float32)
+    valid = depth > 0
+    if window <= 1 or valid.all() or not valid.any():
+        return depth
+    pad = window // 2  # closing near the image border: pad with returns' mask values mirrored, not with holes
+    closed = binary_closing(np.pad(valid, pad, mode="edge"), structure=np.ones((window, window), dtype=bool))
+    holes = closed[pad:-pad, pad:-pad] & ~valid
+    nearest = minimum_filter(np.where(valid, depth, np.float32(np.inf)), size=window, mode="nearest")
+    fill = holes & np.isfinite(nearest)
+    out = depth.copy()
+    out[fill] = nearest[fill]
+    return out
+
+
 def path_channels(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
                   params: PathChannelParams | None = None) -> np.ndarray:
     """[params.n_channels, H, W] float32 (see the module doc): path_channel_values at each proposal's pixel."""
@@ -98,6 +120,8 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
     the image; q [m, J] rad; ok [m] bool."""
     params = params or PathChannelParams()
     depth = np.asarray(depth, dtype=np.float32)
+    if params.hole_window:
+        depth = fill_depth_holes(depth, params.hole_window)
     h, w = depth.shape
     uv = np.asarray(uv, dtype=np.int64).reshape(-1, 2)
     q = np.asarray(q, dtype=np.float32)

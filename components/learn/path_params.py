@@ -17,6 +17,10 @@ class PathChannelParams:
     clearance: bool = False  # a third group: each quarter's smallest 3D clearance from the visible surfaces' voxels
     clearance_voxel: float = 0.01  # metres
     clearance_thickness: float = 0.03  # metres of occupied space behind each visible surface
+    # holes (pixels without a return enclosed by returns within hole_window pixels, such as a structured-light
+    # sensor's invalidated object edges) read as the nearest return within that window before any channel is
+    # computed; 0: off (a missing return is free space)
+    hole_window: int = 0
 
     def __post_init__(self):
         if self.samples < 1 or self.segments < 1 or self.samples % self.segments:
@@ -27,6 +31,9 @@ class PathChannelParams:
         if self.clearance_voxel <= 0 or self.clearance_thickness < 0:
             raise ValueError(f"path channels: clearance_voxel must be positive and clearance_thickness >= 0, got "
                              f"{self.clearance_voxel}, {self.clearance_thickness}")
+        if isinstance(self.hole_window, bool) or int(self.hole_window) != self.hole_window or self.hole_window < 0 \
+                or (self.hole_window and self.hole_window % 2 == 0):
+            raise ValueError(f"path channels: hole_window must be 0 (off) or an odd number of pixels, got {self.hole_window!r}")
         if self.footprint not in FOOTPRINT_MODES:
             raise ValueError(f"path channels: footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {self.footprint!r}")
 

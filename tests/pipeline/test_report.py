@@ -204,6 +204,7 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
         "path samples 32, path clearance false"
     assert training_settings({"model": {**path, "path_footprint": "arm", "path_clearance": True}}) == \
         "path footprint arm"
+    assert training_settings({"model": {**path, "path_hole_window": 9, "path_clearance": True}}) == "path hole window 9"
     # a run made before the key (sessions 14-16) read no clearance
     assert training_settings({"model": path}) == "path clearance false"
     assert training_settings({"model": {**path, "path_channels": False, "path_samples": 32}}) == ""
@@ -503,7 +504,15 @@ def test_paired_table_gives_each_lead_its_scene_bootstrap_interval():
     assert len(lines) == 3  # header, rule, the one full model
     cells = [c.strip() for c in lines[2].split("|")[5:-1]]
     assert cells[0].startswith("**+") and cells[0].endswith("]**")  # 97 vs 80 percent: ahead beyond doubt
+    assert cells[1].startswith("**+")  # on the scene-dependent tenth too
     assert not cells[2].startswith("**")  # level with the blanked model (the same accuracy drawn twice)
+    # the scene-dependent cell is scored on that subset alone: a model wrong only there trails there, not overall
+    sd = reference != reachable
+    vectors["blind"] = np.where(sd, np.where(reachable, 0.1, 0.9), np.where(reachable, 0.9, 0.1))  # right off sd
+    vectors["fcn_pixel_ik_path"] = np.where(reachable, 0.9, 0.1)  # right everywhere
+    by_id = {id(r): vectors.get(r["variant"]) for r in rows}
+    cells = [c.strip() for c in paired_table(rows, load=load)[0][2].split("|")[5:-1]]
+    assert cells[3].startswith("**+100.0 [") and cells[2].startswith("**+")  # all of sd against none of it
     assert cells[4:] == ["no run", "no run"]
     assert "- over its per-pixel twin, overall: ahead with 95% confidence in 1 of 1 rows, behind in 0, " \
            "level (the interval holds 0) in 0" in summary
@@ -536,6 +545,14 @@ def test_a_verdict_needs_its_scene_dependent_lead_clear_of_zero_where_the_propos
     assert context_free is False  # its 10 errors all in one scene: resampling that scene, the interval holds 0
     assert any("95% interval of the lead +5.0 [" in what for what, _ in checks)  # 20 errors against 10
     # the full model right everywhere, every baseline wrong in every scene: the interval clears 0
+    # both runs readable but not the same test proposals: unverified, never held by the metrics alone
+    def other_labels(row):
+        vectors = load(row)
+        return vectors if row is full else {**vectors, "reachable": ~reachable}
+
+    checks = baseline_checks(full, rows, load=other_labels)
+    assert all(ok is None and "other test proposals" in what for what, ok in checks if what.startswith("beats"))
+
     def spread(row):
         return {"p": np.full(200, 0.1) if row is full else few, "reachable": reachable, "scene": scene,
                 "reference": reference}

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from components.evaluate.paired import paired_lead
+from components.evaluate.paired import BOOTSTRAP_DRAWS, BOOTSTRAP_SEED, paired_lead
 
 
 def _models(rng, n_scenes, per_scene, acc_a, acc_b):
@@ -66,3 +66,23 @@ def test_bad_shapes_and_settings_are_named():
         paired_lead(np.ones(3, bool), np.ones(3, bool), np.zeros(3), np.ones(2, bool))
     with pytest.raises(ValueError, match="level"):
         paired_lead(np.ones(3, bool), np.ones(3, bool), np.zeros(3), level=1.5)
+
+
+def test_scenes_of_unequal_size_are_pooled_as_a_plain_loop_over_the_same_draws_pools_them():
+    rng = np.random.default_rng(4)
+    sizes = rng.integers(1, 60, size=25)
+    scene = np.repeat(np.arange(25), sizes)
+    a, b = rng.random(len(scene)) < 0.9, rng.random(len(scene)) < 0.8
+    lead = paired_lead(a, b, scene)
+    picks = np.random.default_rng(BOOTSTRAP_SEED).integers(0, 25, size=(BOOTSTRAP_DRAWS, 25))
+    loop = []
+    for draw in picks:
+        rows = np.concatenate([np.flatnonzero(scene == s) for s in draw])
+        loop.append(100 * (a[rows].astype(int) - b[rows].astype(int)).mean())
+    assert (lead.low, lead.high) == pytest.approx(tuple(np.percentile(loop, [2.5, 97.5])))
+
+
+def test_a_lead_on_few_scenes_is_never_called_clear():
+    scene = np.repeat(np.arange(3), 20)
+    lead = paired_lead(np.ones(60, bool), np.zeros(60, bool), scene)
+    assert lead.low == lead.high == 100.0 and lead.sign == 0 and lead.text().endswith("(3 scenes)")

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from components.learn.path_channels import PathChannelParams, path_channels
+from components.learn.path_channels import PathChannelParams, fill_depth_holes, path_channels
 from components.robot.model import RobotModel, RobotSpec
 from components.robot.presets import panda_config
 from tests.depth_scenes import camera_looking_at, wall_depth
@@ -115,3 +115,38 @@ def test_the_clearance_sees_a_surface_in_space_not_along_the_ray(robot):
     assert gap[1] < 0 < clearance[1]
     assert through[9, 5, 5] < 0  # t = 3/8, 1/2: the hand inside the disc's voxels
     np.testing.assert_array_equal(empty[8:, 5, 5], 1.0)
+
+
+def test_holes_enclosed_by_returns_read_as_the_nearest_return_and_open_background_stays_empty():
+    depth = np.full((30, 40), 1.0, dtype=np.float32)
+    depth[:, 30:] = 0.0  # background beyond the table: no return over 10 columns
+    depth[10:20, 10:14] = 0.6  # an object nearer than the table
+    depth[10:20, 14:16] = 0.0  # its right edge invalidated (a structured-light hole, 2 px wide)
+    depth[5, 5] = 0.0  # a one-pixel dropout on the table
+    filled = fill_depth_holes(depth, 5)
+    assert np.all(filled[10:20, 14:16] == np.float32(0.6))  # the edge hole reads as the object, not the table
+    assert filled[5, 5] == np.float32(1.0)
+    assert np.all(filled[:, 33:] == 0)  # farther into the open background than the window: still no return
+    assert np.array_equal(filled[depth > 0], depth[depth > 0])  # returns are never changed
+    assert np.array_equal(fill_depth_holes(depth, 1), depth)  # a one-pixel window fills nothing
+
+
+def test_hole_window_computes_the_channels_on_the_filled_depth(robot):
+    """With hole_window the channels are those of the filled image (fill_depth_holes' semantics are tested above),
+    and a hole through the disc the hand crosses changes them; without holes the option changes nothing."""
+    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
+    depth = wall_depth(camera, hand_mid, radius=0.1)
+    u, v = int(camera.cx), int(camera.cy)
+    holed = depth.copy()
+    holed[:, u - 1:u + 2] = 0.0  # a 3-pixel column without a return through the disc's centre
+    args = (camera, robot, q_start, np.array([[u, v]]), q_goal[None], np.array([True]))
+    plain, filled = PathChannelParams(), PathChannelParams(hole_window=9)
+    assert np.array_equal(path_channels(holed, *args, filled), path_channels(fill_depth_holes(holed, 9), *args, plain))
+    assert not np.array_equal(path_channels(holed, *args, filled), path_channels(holed, *args, plain))
+    assert np.array_equal(path_channels(depth, *args, filled), path_channels(depth, *args, plain))
+
+
+def test_a_bad_hole_window_is_refused():
+    for bad in (2, -1, 1.5, True):
+        with pytest.raises(ValueError, match="hole_window"):
+            PathChannelParams(hole_window=bad)
