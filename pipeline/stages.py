@@ -440,7 +440,7 @@ def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
 
 MODEL_ARCHITECTURE_KEYS = ("arch", "pixel_path", "context_channels", "pixel_hidden", "proposal_pixels",
                            "point_features", "scan_channels", "scan_spread", "crop_size",
-                           "context_dropout")
+                           "context_dropout", "path_points")
 
 
 def keep_best_metric(train: dict, has_val: bool) -> str | None:
@@ -478,18 +478,23 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
 # `model.path_channels=false` must still give the seed's channels).
 # `+model.path_hole_window=9` (odd pixels; 0 off): holes in the depth image read as the nearest return within that
 # window before the channels are computed (session 23, for the Kinect model's invalidated edges).
+# `model.path_points=true`: a fourth group, where in the image each quarter's arm and hand spheres come nearest
+# the surfaces, which the default model (fcn_pixel) reads its own features at (session 24).
 PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint", "path_clearance": "clearance",
-                     "path_hole_window": "hole_window"}
+                     "path_hole_window": "hole_window", "path_points": "points"}
+# the options added after runs were made: absent from keys and attrs when off, so that those keep their bytes
+PATH_LATE_OPTIONS = ("hole_window", "points")
 
 
 def path_settings(path_params) -> dict:
-    """A PathChannelParams as the path key and the train artifact hold it: its fields, less hole_window when off,
-    so that runs made before that option keep their keys and bytes."""
+    """A PathChannelParams as the path key and the train artifact hold it: its fields, less the late options
+    (PATH_LATE_OPTIONS) where off, so that runs made before those options keep their keys and bytes."""
     from dataclasses import asdict
 
     settings = asdict(path_params)
-    if not settings["hole_window"]:
-        del settings["hole_window"]
+    for option in PATH_LATE_OPTIONS:
+        if not settings[option]:
+            del settings[option]
     return settings
 
 
@@ -499,8 +504,8 @@ def path_channel_params(model: dict):
     from components.learn.path_params import FOOTPRINT_MODES, PathChannelParams
 
     defaults = PathChannelParams()
-    samples, footprint, clearance, hole_window = (model.get(key, getattr(defaults, field))
-                                                  for key, field in PATH_CHANNEL_KEYS.items())
+    samples, footprint, clearance, hole_window, points = (model.get(key, getattr(defaults, field))
+                                                          for key, field in PATH_CHANNEL_KEYS.items())
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4 or samples % 4:
         raise ValueError(f"model.path_samples must be a positive multiple of 4 (the path's 4 parts), got {samples!r}")
     if footprint not in FOOTPRINT_MODES:
@@ -510,9 +515,15 @@ def path_channel_params(model: dict):
     if isinstance(hole_window, bool) or not isinstance(hole_window, int) or hole_window < 0 \
             or (hole_window and hole_window % 2 == 0):
         raise ValueError(f"model.path_hole_window must be 0 (off) or an odd number of pixels, got {hole_window!r}")
+    if not isinstance(points, bool):
+        raise ValueError(f"model.path_points must be true or false, got {points!r}")
+    if points and not model.get("path_channels", False):
+        raise ValueError("model.path_points=true needs model.path_channels=true (the points are the path channels' "
+                         "fourth group)")
     if not model.get("path_channels", False):
         return None
-    return PathChannelParams(samples=samples, footprint=footprint, clearance=clearance, hole_window=hole_window)
+    return PathChannelParams(samples=samples, footprint=footprint, clearance=clearance, hole_window=hole_window,
+                             points=points)
 
 
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):
@@ -530,12 +541,12 @@ def train_params_from_config(params: dict, seed: int = 0, num_threads: int | Non
     if model.get("path_channels", False) and not model.get("ik_channels", False):
         raise ValueError("model.path_channels needs model.ik_channels=true (the path ends in each goal's IK "
                          "solution, and the IK channels say which goals have one)")
-    path_channel_params(model)  # its checks, before any task runs
     architecture = {k: model[k] for k in MODEL_ARCHITECTURE_KEYS if k in model}
     train = {k: v for k, v in params["train"].items() if k not in ("replicate", "keep_best", "patience")}
     replicate = params["train"].get("replicate", 0)
     if isinstance(replicate, bool) or not isinstance(replicate, int) or replicate < 0:
         raise ValueError(f"train.replicate must be an integer >= 0, got {replicate!r}")
+    path_channel_params(model)  # its checks, before any task runs
     return TrainParams.from_dict({
         **train, "width": model["width"], **architecture,
         "alpha": params["loss"]["alpha"], "gamma": params["loss"]["gamma"], "targeted": params["loss"]["targeted"],

@@ -63,6 +63,15 @@ reads the context as a correction: with the per-pixel path reading the path chan
 training scenes better than the per-pixel model and predicts test scenes no better (docs/experiments.md,
 session 20), the mark of a context that overfits.
 
+path_points n > 0 (vgg16_fcn with pixel_path and proposal_pixels): the context read where the path goes. The
+last 2 n input channels hold, at each proposal pixel, n image points ((u + 0.5) / W, (v + 0.5) / H): the path
+channels' fourth group (`+model.path_points`, components/learn/path_channels.py), where each quarter's arm and
+hand spheres come nearest the visible surfaces. The FCN's K context channels are read at those pixels, each
+point's through one Linear + ReLU (shared), and the largest over the points joins the head (dropped with the
+rest of the context under context_dropout). The per-pixel twin gets the same numbers but cannot look there:
+the context at the proposal's own pixel has to learn forward kinematics and the projection to know which of
+its neighbours the path meets, and this hands it the place.
+
 reason_classes C > 0 (both, on proposal pixels): an auxiliary head beside the reachability head, trained to
 name each proposal's label reason (reachable, no IK solution, gripper in collision, path in collision;
 `+train.reason_weight`). It reads what the reachability head reads and sends its gradient into the shared
@@ -110,7 +119,7 @@ class VGG16FCN(nn.Module):
     def __init__(self, in_channels: int = 8, width: float = 1.0, context_channels: int = 1, pixel_path: bool = False,
                  pixel_hidden: int = 64, proposal_pixels: bool = False, proposal_channel: int = 3,
                  point_features: bool = False, scan_channels: int = 0, scan_spread: int = 1,
-                 reason_classes: int = 0, crop_size: int = 0, context_dropout: float = 0.0):
+                 reason_classes: int = 0, crop_size: int = 0, context_dropout: float = 0.0, path_points: int = 0):
         super().__init__()
         if in_channels < 1:
             raise ValueError(f"in_channels must be >= 1, got {in_channels}")
@@ -138,7 +147,12 @@ class VGG16FCN(nn.Module):
         if isinstance(context_dropout, bool) or not 0 <= context_dropout < 1:
             raise ValueError(f"context_dropout must be in [0, 1) (0 = off), got {context_dropout!r}")
         self.context_dropout = float(context_dropout)
-        for option in ("scan_channels", "crop_size", "context_dropout"):  # each extends the proposal pixels' head
+        if isinstance(path_points, bool) or int(path_points) != path_points or path_points < 0 \
+                or (path_points and 2 * path_points > in_channels - 4):
+            raise ValueError(f"path_points must be 0 (off) or a count whose 2 channels each end the inputs after the "
+                             f"seed's first 4, got {path_points!r} with in_channels {in_channels}")
+        self.path_points = int(path_points)
+        for option in ("scan_channels", "crop_size", "context_dropout", "path_points"):  # each extends the proposal pixels' head
             if getattr(self, option) and not (self.pixel_path and self.proposal_pixels):
                 raise ValueError(f"{option} > 0 needs pixel_path=True and proposal_pixels=True (the head that reads it)")
         features = self.in_channels + (2 if self.point_features else 0)
@@ -191,11 +205,14 @@ class VGG16FCN(nn.Module):
         self._init_weights()
         # what the proposal pixels' heads read: the pixel path, the context (K), the scans' 5 S, the patch's features
         h = self.pixel_hidden
-        joined = h + k + 5 * self.scan_channels + (CROP_FEATURES if self.crop_size else 0)
-        if self.crop_size:  # built after the other weights are drawn: those stay as without it
+        joined = h + k + 5 * self.scan_channels + (CROP_FEATURES if self.crop_size else 0) + (k if self.path_points else 0)
+        if self.crop_size or self.path_points:  # built after the other weights are drawn: those stay as without it
             self.head = nn.Sequential(nn.Linear(joined, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h), nn.Linear(h, 1))
+        if self.crop_size:
             self.crop = oriented_patch_cnn(self.crop_size)
             kaiming_init_convs(self.crop)
+        if self.path_points:  # each point's K context values -> K, the largest over the points
+            self.path_point_mlp = nn.Sequential(nn.Linear(k, k), nn.ReLU(inplace=True))
         if self.reason_classes:  # built after the other weights are drawn: those stay as without it
             self.reason_head = nn.Sequential(nn.Linear(joined, h), nn.ReLU(inplace=True), nn.BatchNorm1d(h),
                                              nn.Linear(h, self.reason_classes))
@@ -222,6 +239,8 @@ class VGG16FCN(nn.Module):
             config["crop_size"] = self.crop_size
         if self.context_dropout:
             config["context_dropout"] = self.context_dropout
+        if self.path_points:
+            config["path_points"] = self.path_points
         return {**config, **input_options_config(self)}
 
     def forward(self, x: Tensor, with_reasons: bool = False):
@@ -266,6 +285,8 @@ class VGG16FCN(nn.Module):
                 if self.crop_size:
                     parts.append(self.crop(oriented_depth_patches(raw[:, 0], mask, rows[:, self.proposal_channel],
                                                                   self.crop_size)))
+                if self.path_points:
+                    parts.append(self._path_point_context(raw, score, mask))
                 around = torch.cat(parts, dim=1)  # [P, K (+ ...)]: what the proposal's neighbourhood says
                 if self.training and self.context_dropout:  # whole rows: the head must also do without it
                     keep = torch.rand(around.shape[0], 1, device=around.device) >= self.context_dropout
@@ -277,6 +298,21 @@ class VGG16FCN(nn.Module):
         if pixel is None:
             return score  # [B, 1, H, W]
         return self.head(torch.cat([pixel, score], dim=1))  # [B, 1, H, W]
+
+
+    def _path_point_context(self, raw: Tensor, score: Tensor, mask: Tensor) -> Tensor:
+        """[P, K]: the context score [B, K, H, W] read at each proposal's path points (the last 2 path_points
+        input channels of raw, (u + 0.5) / W and (v + 0.5) / H each), through path_point_mlp, the largest
+        over the points. The pixels are whole (a gather: deterministic on every device)."""
+        h, w = score.shape[-2:]
+        n, k = self.path_points, score.shape[1]
+        index = mask.nonzero()  # [P, 3] (batch, v, u), the order of _gather
+        xy = _gather(raw[:, self.in_channels - 2 * n:self.in_channels], mask).reshape(-1, n, 2)  # [P, n, 2]
+        u = torch.floor(xy[..., 0] * w).long().clamp(0, w - 1)
+        v = torch.floor(xy[..., 1] * h).long().clamp(0, h - 1)
+        flat = (index[:, 0, None] * h + v) * w + u  # [P, n]
+        features = score.permute(0, 2, 3, 1).reshape(-1, k)[flat]  # [P, n, K]
+        return self.path_point_mlp(features).amax(dim=1)
 
 
 class PixelMLP(nn.Module):

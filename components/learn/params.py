@@ -33,6 +33,9 @@ class TrainParams:
     scan_spread: int = _key("model.scan_spread", 1)  # the scans' band: +- this many stride-4 cells across the scan direction
     crop_size: int = _key("model.crop_size", 0)  # vgg16_fcn with the pixel path on proposal pixels: side of the oriented depth patch (0 = off)
     context_dropout: float = _key("model.context_dropout", 0.0)  # vgg16_fcn, as crop_size: chance a proposal's context is zeroed in training
+    # the path channels' image points (model.path_points: 2 a quarter, their (u', v') the last input channels);
+    # vgg16_fcn with the pixel path on proposal pixels reads its context at them, other networks read them as inputs
+    path_points: bool = _key("model.path_points", False)
     max_epochs: int = 30
     batch_size: int = 5
     lr: float = 0.01
@@ -86,6 +89,8 @@ class TrainParams:
             raise ValueError(f"model.crop_size must be 0 (off) or an integer >= 4, got {self.crop_size!r}")
         if isinstance(self.context_dropout, bool) or not 0 <= self.context_dropout < 1:
             raise ValueError(f"model.context_dropout must be in [0, 1) (0 = off), got {self.context_dropout!r}")
+        if not isinstance(self.path_points, bool):
+            raise ValueError(f"model.path_points must be true or false, got {self.path_points!r}")
         for option in ("scan_channels", "crop_size", "context_dropout"):  # each extends the proposal pixels' head
             if getattr(self, option) and (self.arch != "vgg16_fcn" or not (self.pixel_path and self.proposal_pixels)):
                 raise ValueError(f"model.{option} > 0 needs arch vgg16_fcn with model.pixel_path=true and "

@@ -28,7 +28,13 @@ clipped and scaled as the gap. The gap reads along the camera ray, so it misses 
 cannot tell a sphere hidden behind an object from one inside it; the clearance is a distance in space, and
 space more than `clearance_thickness` behind a surface counts as free, as in the depth planner. Only
 the depth image, the camera, the robot and the IK solution go in: what the predictor has at deployment,
-no meshes and no planner. A blanked depth image gives every solved proposal gap 1, shell 0."""
+no meshes and no planner. A blanked depth image gives every solved proposal gap 1, shell 0.
+
+With `points`, a fourth group says where to look: per quarter, the arm's sphere and the hand's sphere nearest
+the surfaces (smallest clearance, or smallest gap without `clearance`; the first of equals), each as its
+centre's pixel ((u + 0.5) / W, (v + 0.5) / H, clamped into the image): 4 x `segments` channels, the last of
+them, for a network that reads its own features at those pixels (components/learn/fcn.py, path_points); a
+per-pixel model reads them as plain numbers."""
 from __future__ import annotations
 
 import numpy as np
@@ -182,6 +188,8 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
                                                                       thickness=params.clearance_thickness, pad=0.0),
                                        device=model.device, dtype=dtype, crop=crop)
             clearance_min = np.empty((n, params.segments), dtype=np.float32)
+        if params.points:
+            point_xy = np.empty((n, params.segments, 2, 2), dtype=np.float32)  # [n, quarter, arm | hand, (u', v')]
         for lo in range(0, n, chunk):
             centers = kept.pop(lo) if lo in kept else chunk_centers(lo)  # [c K, S, 3]
             c = centers.shape[0] // params.samples
@@ -205,11 +213,22 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             shell = shell.reshape(c, params.segments, per, shell.shape[-1])
             gap_min[lo:lo + c] = clipped_min(gap)
             shell_share[lo:lo + c] = shell.to(dtype).mean(dim=3).amax(dim=2).cpu().numpy()  # the worst sample's share
+            clear = None
             if occupancy is not None:
                 clear = (occupancy.clearance(centers) - radius).reshape(c, params.segments, -1)
                 clearance_min[lo:lo + c] = clipped_min(clear)
+            if params.points:  # the arm's and the hand's sphere nearest the surfaces, per quarter: their pixels
+                near = clear if clear is not None else gap  # [c, segments, per S]
+                for part, spheres in enumerate((~robot.gripper_mask, robot.gripper_mask)):
+                    chosen = torch.where(spheres.repeat(per)[None, None], near, torch.full_like(near, float("inf")))
+                    index = chosen.argmin(dim=2, keepdim=True)  # [c, segments, 1]: the first of equals
+                    for axis, (coord, size) in enumerate(((u, w), (v, h))):
+                        at = coord.reshape(c, params.segments, -1).gather(2, index)[..., 0].clamp(0, size - 1)
+                        point_xy[lo:lo + c, :, part, axis] = ((at.to(torch.float64) + 0.5) / size).cpu().numpy()
     out[solved, : params.segments] = gap_min
     out[solved, params.segments:2 * params.segments] = shell_share
     if params.clearance:
-        out[solved, 2 * params.segments:] = clearance_min
+        out[solved, 2 * params.segments:3 * params.segments] = clearance_min
+    if params.points:  # the last 2 n_points channels: (u', v') of point 2 quarter + (0 arm, 1 hand)
+        out[solved, params.n_channels - 2 * params.n_points:] = point_xy.reshape(n, -1)
     return out

@@ -21,6 +21,10 @@ class PathChannelParams:
     # sensor's invalidated object edges) read as the nearest return within that window before any channel is
     # computed; 0: off (a missing return is free space)
     hole_window: int = 0
+    # a fourth group: per quarter, where in the image the arm's and the hand's sphere nearest the visible surfaces
+    # lie ((u + 0.5) / W, (v + 0.5) / H of the projected centre, clamped into the image): 4 x segments channels,
+    # for a network that reads its own features there (model.path_points)
+    points: bool = False
 
     def __post_init__(self):
         if self.samples < 1 or self.segments < 1 or self.samples % self.segments:
@@ -34,9 +38,16 @@ class PathChannelParams:
         if isinstance(self.hole_window, bool) or int(self.hole_window) != self.hole_window or self.hole_window < 0 \
                 or (self.hole_window and self.hole_window % 2 == 0):
             raise ValueError(f"path channels: hole_window must be 0 (off) or an odd number of pixels, got {self.hole_window!r}")
+        if not isinstance(self.points, bool):
+            raise ValueError(f"path channels: points must be true or false, got {self.points!r}")
         if self.footprint not in FOOTPRINT_MODES:
             raise ValueError(f"path channels: footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {self.footprint!r}")
 
     @property
+    def n_points(self) -> int:
+        """The image points of the fourth group (2 a quarter: the arm's and the hand's nearest sphere), 0 without."""
+        return 2 * self.segments if self.points else 0
+
+    @property
     def n_channels(self) -> int:
-        return (3 if self.clearance else 2) * self.segments
+        return (3 if self.clearance else 2) * self.segments + 2 * self.n_points

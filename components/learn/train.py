@@ -167,6 +167,10 @@ def model_config_for(params: TrainParams, in_channels: int) -> dict:
             config["crop_size"] = params.crop_size
         if params.context_dropout:
             config["context_dropout"] = params.context_dropout
+        if params.proposal_pixels and params.path_points:  # the path stage's points: 2 for each of its segments
+            from components.learn.path_params import PathChannelParams
+
+            config["path_points"] = PathChannelParams(points=True).n_points
     return {**config, **shared}
 
 

@@ -28,3 +28,6 @@ path_clearance: true
 context_dropout: 0.5
 # Option, off unless set on the command line (docs/experiments.md, session 22): model.crop_size=20 (each
 # proposal's depth patch on the gripper's axes, through a small CNN into the head).
+# Option, off unless set on the command line (docs/experiments.md, session 24): model.path_points=true (the path
+# channels' fourth group, the pixels where each quarter's arm and hand spheres come nearest the surfaces, and the
+# FCN's context read there; level with the default on tabletop_mugs and varied_tabletop).

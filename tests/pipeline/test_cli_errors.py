@@ -32,6 +32,7 @@ def _run(tmp_path, *overrides):
     ("+model.path_footprint=maybe", "model.path_footprint must be one of none, all, arm, got 'maybe'"),
     ("+model.path_hole_window=8", "model.path_hole_window must be 0 (off) or an odd number of pixels, got 8"),
     ("model.path_clearance=maybe", "Value 'maybe' is not a valid bool (type str)\n    full_key: model.path_clearance"),
+    ("model.path_points=maybe", "Value 'maybe' is not a valid bool (type str)\n    full_key: model.path_points"),
     ("until=enocde", "until: 'enocde' is no stage of this run (its stages: scene, "),
 ])
 def test_invalid_values_are_named(tmp_path, override, message):

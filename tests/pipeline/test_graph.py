@@ -100,6 +100,9 @@ def test_path_channels_are_per_scene_and_shared_by_models_that_read_them_alike(b
     # hole filling: its own keys when on; off (0) is the key of the runs made before the option
     assert not set(path_keys("+model.path_hole_window=9").values()) & set(default.values())
     assert path_keys("+model.path_hole_window=0") == default
+    # the image points (a fourth group): their own keys when on, the old keys off
+    assert not set(path_keys("model.path_points=true").values()) & set(default.values())
+    assert path_keys("model.path_points=false") == default
     assert path_keys("planner.max_joint_step=0.1") == default
     # models without path channels have no path tasks, and train reads no path artifact
     assert path_keys("model=vgg16_fcn") == {} and path_keys("model.path_channels=false") == {}
@@ -196,3 +199,18 @@ def test_the_reason_loss_gives_train_the_label_reasons_and_touches_train_and_eva
                if t.stage == "train"]
     assert {name.split("/")[0] for name in seed.inputs} == {"encode@train", "encode@val", "grasps@train",
                                                             "plan_check@train"}
+
+
+def test_path_points_need_the_path_channels_and_reach_the_model_config():
+    from components.learn.train import model_config_for
+    from pipeline.stages import train_params_from_config
+    from pipeline.validate import validate_config
+
+    with pytest.raises(Exception, match="model.path_points=true needs model.path_channels=true"):
+        validate_config(compose_config(["+experiment=smoke", "model.path_points=true", "model.path_channels=false"]))
+    config = compose_config(["+experiment=smoke", "model.path_points=true"])
+    validate_config(config)
+    params = train_params_from_config({k: config[k] for k in ("model", "train", "loss")})
+    assert model_config_for(params, 44)["path_points"] == 8  # 2 for each of the path's 4 parts
+    twin = compose_config(["+experiment=smoke", "model.path_points=true", "baseline=context_free_path"])
+    assert "path_points" not in model_config_for(train_params_from_config({k: twin[k] for k in ("model", "train", "loss")}), 44)

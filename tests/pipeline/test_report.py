@@ -205,6 +205,7 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"model": {**path, "path_footprint": "arm", "path_clearance": True}}) == \
         "path footprint arm"
     assert training_settings({"model": {**path, "path_hole_window": 9, "path_clearance": True}}) == "path hole window 9"
+    assert training_settings({"model": {**path, "path_points": True, "path_clearance": True}}) == "path points true"
     # a run made before the key (sessions 14-16) read no clearance
     assert training_settings({"model": path}) == "path clearance false"
     assert training_settings({"model": {**path, "path_channels": False, "path_samples": 32}}) == ""

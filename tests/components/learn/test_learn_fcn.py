@@ -322,3 +322,44 @@ def test_context_dropout_zeroes_whole_context_rows_in_training_only():
     for bad in (1.0, -0.1, True):
         with pytest.raises(ValueError, match="context_dropout"):
             build_model({**config, "context_dropout": bad})
+
+
+def test_path_points_read_the_context_at_each_proposals_points():
+    """path_points: the context map read at the points of the last input channels ((u + 0.5) / W, (v + 0.5) / H),
+    through the shared Linear + ReLU, the largest over the points; a point moved elsewhere changes the prediction;
+    the backbone's draws are those of the model without it."""
+    from components.learn.fcn import build_model
+
+    config = {"in_channels": 12, "width": 0.125, "pixel_path": True, "context_channels": 4, "pixel_hidden": 8,
+              "proposal_pixels": True}
+    torch.manual_seed(0)
+    plain = build_model(config).state_dict()
+    torch.manual_seed(0)
+    model = build_model({**config, "path_points": 2})
+    shared = [name for name in plain if not name.startswith("head.")]
+    assert shared and all(torch.equal(plain[name], model.state_dict()[name]) for name in shared)
+    assert model.head[0].in_features == 8 + 4 + 4 and build_model(model.config()).config() == model.config()
+    b, h, w = 2, 24, 32
+    raw = torch.randn(b, 12, h, w)
+    raw[:, 3] = -1.0
+    raw[0, 3, 3, 4] = raw[1, 3, 7, 9] = raw[1, 3, 20, 30] = 0.5
+    points = torch.tensor([[5, 2, 31, 23], [0, 0, 10, 11], [17, 6, 3, 3]], dtype=torch.float32)  # (u, v) x 2 each
+    mask = raw[:, 3] >= 0
+    index = mask.nonzero()
+    for row, (bi, vi, ui) in enumerate(index.tolist()):
+        raw[bi, 8:12, vi, ui] = (points[row] + 0.5) / torch.tensor([w, h, w, h])
+    score = torch.randn(b, 4, h, w)
+    with torch.no_grad():
+        got = model._path_point_context(raw, score, mask)
+        for row, (bi, _, _) in enumerate(index.tolist()):
+            u0, v0, u1, v1 = points[row].long().tolist()
+            want = model.path_point_mlp(torch.stack([score[bi, :, v0, u0], score[bi, :, v1, u1]])).amax(dim=0)
+            torch.testing.assert_close(got[row], want)
+    model.eval()
+    moved = raw.clone()
+    moved[0, 8, 3, 4] = (20 + 0.5) / w  # proposal 0's first point 15 columns to the right
+    with torch.no_grad():
+        assert not torch.equal(model(moved)[0, 0, 3, 4], model(raw)[0, 0, 3, 4])
+    for bad in ({"path_points": 5}, {"path_points": True}, {"path_points": 2, "proposal_pixels": False}):
+        with pytest.raises(ValueError, match="path_points"):
+            build_model({**config, **bad})

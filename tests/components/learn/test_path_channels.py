@@ -150,3 +150,26 @@ def test_a_bad_hole_window_is_refused():
     for bad in (2, -1, 1.5, True):
         with pytest.raises(ValueError, match="hole_window"):
             PathChannelParams(hole_window=bad)
+
+
+def test_path_points_say_where_the_hand_meets_a_surface(robot):
+    """The fourth group (points=True): per quarter, the pixels of the arm's and the hand's sphere nearest the
+    surfaces. The camera looks at the hand's mid-path and a disc lies across it: in the middle quarters the
+    hand's point is the hand inside the disc, near the image centre; the first 12 channels stay as without it."""
+    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
+    uv, q, ok = np.array([[5, 5], [10, 20]]), np.stack([q_goal, q_goal]), np.array([True, False])
+    depth = wall_depth(camera, hand_mid)
+    params = PathChannelParams(clearance=True, points=True)
+    out = path_channels(depth, camera, robot, q_start, uv, q, ok, params)
+    assert params.n_points == 8 and params.n_channels == 12 + 16 and out.shape == (28, 48, 64)
+    np.testing.assert_array_equal(out[:12], path_channels(depth, camera, robot, q_start, uv, q, ok,
+                                                          PathChannelParams(clearance=True)))
+    points = out[12:, 5, 5].reshape(4, 2, 2)  # [quarter, arm | hand, (u', v')]
+    pixels = points * np.array([64, 48]) - 0.5  # back to whole pixels
+    np.testing.assert_allclose(pixels, np.round(pixels), atol=1e-4)
+    assert pixels.min() >= 0 and (pixels[..., 0] <= 63).all() and (pixels[..., 1] <= 47).all()
+    for quarter in (1, 2):  # t = 3/8 .. 3/4: the hand crosses the disc at the image centre
+        assert np.abs(pixels[quarter, 1] - [camera.cx, camera.cy]).max() <= 6
+    assert not out[:, 20, 10].any()  # the unsolved goal holds nothing
+    with pytest.raises(ValueError, match="points"):
+        PathChannelParams(points=1)
