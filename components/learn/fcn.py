@@ -65,7 +65,7 @@ session 20), the mark of a context that overfits.
 
 path_points n > 0 (vgg16_fcn with pixel_path and proposal_pixels): the context read where the path goes. The
 last 2 n input channels hold, at each proposal pixel, n image points ((u + 0.5) / W, (v + 0.5) / H): the path
-channels' fourth group (`+model.path_points`, components/learn/path_channels.py), where each quarter's arm and
+channels' fourth group (`model.path_points=true`, components/learn/path_channels.py), where each quarter's arm and
 hand spheres come nearest the visible surfaces. The FCN's K context channels are read at those pixels, each
 point's through one Linear + ReLU (shared), and the largest over the points joins the head (dropped with the
 rest of the context under context_dropout). The per-pixel twin gets the same numbers but cannot look there:
