@@ -4,7 +4,8 @@
 
 The scene is the smoke experiment's train scene 0 (its config, composed with Hydra, through the same
 components the pipeline runs), rendered at the smoke size (64x48) and at the cpu scale's 160x120.
-Columns: clean, kinect, kinect - clean, dexnet, dexnet - clean. The dexnet seed is the first one that
+Columns: clean, kinect (the default: the model at the sensor's 640 px, reduced to the image), kinect - clean,
+kinect at the image's size (noise.sensor_width_px=0), its difference, dexnet, dexnet - clean. The dexnet seed is the first one that
 draws the correlated noise, so the picture shows both of its parts."""
 from __future__ import annotations
 
@@ -40,18 +41,21 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     from components.render.depth import render_depth
-    from components.render.noise import DexnetParams, apply_noise, dexnet_draws
+    from components.render.noise import DexnetParams, apply_noise, dexnet_draws, sensor_factor
     from components.world.camera import Camera
 
     geometry, cam = smoke_scene()
     dexnet_seed = next(s for s in range(100) if dexnet_draws((1, 1), DexnetParams(), np.random.default_rng(s))[1]
                        is not None)
     sizes = [(64, 48), (160, 120)]
-    fig, axes = plt.subplots(len(sizes), 5, figsize=(16, 2.9 * len(sizes)), constrained_layout=True)
+    fig, axes = plt.subplots(len(sizes), 7, figsize=(22, 2.9 * len(sizes)), constrained_layout=True)
     for row, (w, h) in enumerate(sizes):
         camera = Camera.from_fov(w, h, cam["fov_y_deg"], cam["eye"], cam["target"], cam["up"])
         clean = render_depth(geometry, camera)
-        kinect = apply_noise(clean, {"name": "kinect"}, 0)
+        kinect_params = {"name": "kinect"}
+        k = sensor_factor(kinect_params, w)
+        kinect = apply_noise(clean, kinect_params, 0, sensor_depth=render_depth(geometry, camera.scaled(k)))
+        kinect_image = apply_noise(clean, {"name": "kinect", "sensor_width_px": 0}, 0)
         dexnet = apply_noise(clean, {"name": "dexnet"}, dexnet_seed)
         valid = clean > 0
         vmin, vmax = float(clean[valid].min()), float(clean[valid].max())
@@ -74,12 +78,14 @@ def main() -> None:
             return im
 
         im = show(axes[row, 0], clean, f"clean {w}x{h} (m; black: no return)")
-        show(axes[row, 1], kinect, "kinect")
+        show(axes[row, 1], kinect, "kinect (640 px sensor, reduced)")
         diff(axes[row, 2], kinect, "kinect - clean")
-        show(axes[row, 3], dexnet, f"dexnet (seed {dexnet_seed}: with correlated noise)")
-        dim = diff(axes[row, 4], dexnet, "dexnet - clean")
+        show(axes[row, 3], kinect_image, f"kinect at {w}x{h} (sensor_width_px=0)")
+        diff(axes[row, 4], kinect_image, "its - clean")
+        show(axes[row, 5], dexnet, f"dexnet (seed {dexnet_seed}: with correlated noise)")
+        dim = diff(axes[row, 6], dexnet, "dexnet - clean")
         fig.colorbar(im, ax=axes[row, :2], shrink=0.8, label="depth (m)")
-        fig.colorbar(dim, ax=axes[row, 4], shrink=0.8, label="noisy - clean (m)")
+        fig.colorbar(dim, ax=axes[row, 6], shrink=0.8, label="noisy - clean (m)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=100)
     print(args.out)

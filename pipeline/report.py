@@ -158,6 +158,11 @@ def training_settings(config: dict) -> str:
     instances = corpus.get("instances_per_class")
     if "name" in corpus and instances != _conf_value(f"corpus/{corpus['name']}.yaml", "instances_per_class"):
         parts.append(f"{instances} instances a class")
+    noise = config.get("noise") or {}
+    if noise.get("name") == "kinect":  # the model at the sensor's size, then reduced to the image's (docs/noise.md)
+        sensor_width = noise.get("sensor_width_px", 0)  # absent: a run made before the option, on the image itself
+        if sensor_width != _conf_value("noise/kinect.yaml", "sensor_width_px"):
+            parts.append("Kinect at the image's size" if sensor_width == 0 else f"Kinect sensor {sensor_width} px wide")
     model = config.get("model") or {}
     for key, label in (("context_channels", "context channels"), ("pixel_hidden", "pixel hidden")):
         default = _conf_value(f"model/{model.get('name')}.yaml", key) if "name" in model else None

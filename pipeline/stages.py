@@ -366,23 +366,45 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                         "label_seconds": time.perf_counter() - started})
 
 
+# Noise settings added after runs were made, left out of render's key and attrs where off, so that those runs keep
+# their keys and bytes.
+NOISE_LATE_OPTIONS = {"sensor_width_px": 0}
+
+
+def _without_late_noise_options(noise: dict | None) -> dict | None:
+    if noise is None:
+        return None
+    return {k: v for k, v in noise.items() if not (k in NOISE_LATE_OPTIONS and v == NOISE_LATE_OPTIONS[k])}
+
+
+def _render_key_params(params: dict) -> dict:
+    return {**params, "noise": _without_late_noise_options(params["noise"])}
+
+
 @register("render", "2", reads=("render", "noise"), inputs=("scene",),
           imports=("pybullet", "components.render.depth", "components.render.noise"),
-          dims={"*": PIXELS})
+          key_params=_render_key_params, dims={"*": PIXELS})
 def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     from components.render.depth import render_depth
-    from components.render.noise import apply_noise, resolve_noise
+    from components.render.noise import apply_noise, resolve_noise, sensor_factor
 
     scene = inputs["scene"]
     r = params["render"]
-    noise = resolve_noise(params["noise"])  # before rendering: a bad noise key fails at once
-    depth = render_depth(scene_geometry(scene), scene_camera(scene), r["backend"], r["near"], r["far"])
+    # a late option absent from the key params is at its "off" value (_render_key_params), not at the default
+    config = {**NOISE_LATE_OPTIONS, **params["noise"]} if params["noise"].get("name") == "kinect" else params["noise"]
+    noise = resolve_noise(config)  # before rendering: a bad noise key fails at once
+    camera = scene_camera(scene)
+    k = sensor_factor(config, camera.width)
+    depth = render_depth(scene_geometry(scene), camera, r["backend"], r["near"], r["far"])
     arrays = {"depth": depth.astype(np.float32)}
     if noise is not None:
+        # a sensor finer than the image (noise.sensor_width_px): the model runs on the scene at the sensor's size
+        sensor = render_depth(scene_geometry(scene), camera.scaled(k), r["backend"], r["near"], r["far"]) if k > 1 \
+            else None
         # The noise depends on the scene only (not on its own parameters), so models compare on equal draws.
-        arrays = {"depth": apply_noise(depth, noise, derive_seed("noise", scene.key)),
+        arrays = {"depth": apply_noise(depth, noise, derive_seed("noise", scene.key), sensor_depth=sensor),
                   "depth_clean": depth.astype(np.float32)}
-    return StageOutput(arrays, {"noise": noise, "backend": r["backend"]})
+    return StageOutput(arrays, {"noise": _without_late_noise_options(noise), "backend": r["backend"]})
 
 
 @register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"), imports=("components.learn.encode",),

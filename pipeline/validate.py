@@ -62,12 +62,24 @@ def validate_config(config: dict, robot: bool = True) -> None:
         value = select(config, path)
         if not (isinstance(value, (int, float)) and 0 < value < 180):
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
+    _validate_noise(config)
     _validate_model(config)
     _validate_environment(config)
     _validate_store(config)
     _validate_executor(config)
     if robot:
         validate_robot(config)
+
+
+def _validate_noise(config: dict) -> None:
+    """The noise model's keys (the render stage would stop on them after labelling) and its sensor size
+    against the camera's."""
+    from components.render.noise import sensor_factor
+
+    try:
+        sensor_factor(select(config, "noise"), select(config, "camera.width"))
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
 
 
 def _validate_model(config: dict) -> None:

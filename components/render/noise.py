@@ -19,7 +19,6 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from components.params import params_from_dict
 
@@ -79,8 +78,16 @@ class KinectParams(_Params):
     banding_constant_cm: float = 35130.0
     banding_noise_std: float = 1.0 / 6.0
     banding_offset: float = 0.5
+    # The sensor's own width in pixels: a Kinect's 640. Where it is k times the image's width, the model runs
+    # on the scene rendered at k times the image's size (k = 4 for a 160x120 image, so every constant means
+    # what it means for the real sensor) and each image pixel then takes the median of its k x k block's
+    # returns (block_median). 0: the model runs on the image itself (a Kinect-like sensor of the image's
+    # resolution, whose 9x9 window spans k times as much of the scene; the only choice before session 25).
+    sensor_width_px: int = 640
 
     def __post_init__(self):
+        if self.sensor_width_px < 0:
+            self._bad("sensor_width_px", "must be 0 (the image's width) or the sensor's width in pixels")
         self._positive("focal_px", "reference_width_px", "baseline_m", "disparity_step_px", "inlier_distance_px",
                        "inlier_radius_scale", "banding_constant_cm")
         for name in ("shift_std_px", "banding_noise_std", "fill_radius_px"):
@@ -95,6 +102,15 @@ class KinectParams(_Params):
 
     def focal_for_width(self, width: int) -> float:
         return self.focal_px * (width / self.reference_width_px if self.scale_focal_with_width else 1.0)
+
+    def sensor_factor(self, width: int) -> int:
+        """k: the sensor's pixels per image pixel along each axis (1 where the model runs at the image's size)."""
+        if self.sensor_width_px in (0, width):
+            return 1
+        if self.sensor_width_px < width or self.sensor_width_px % width:
+            raise ValueError(f"noise.sensor_width_px: must be 0 or a multiple of camera.width ({width}), "
+                             f"got {self.sensor_width_px!r} (noise.sensor_width_px=0 runs the model at the image's size)")
+        return self.sensor_width_px // width
 
 
 @dataclass(frozen=True)
@@ -137,6 +153,27 @@ def noise_params(config: Mapping) -> KinectParams | DexnetParams | None:
     return MODELS[name].from_dict(config)
 
 
+def sensor_factor(config: Mapping, width: int) -> int:
+    """The noise model's sensor pixels per image pixel along each axis (1: it runs on the image itself)."""
+    params = noise_params(config)
+    return params.sensor_factor(width) if isinstance(params, KinectParams) else 1
+
+
+def block_median(depth: np.ndarray, k: int) -> np.ndarray:
+    """[H k, W k] -> [H, W]: each k x k block's median return (the lower middle one of an even count, so a
+    value the sensor gave); no return where fewer than half of the block's pixels have one. A median keeps
+    depth edges sharp and never blends a surface with the background, as a mean would."""
+    hk, wk = depth.shape
+    if hk % k or wk % k:
+        raise ValueError(f"block_median: {depth.shape} is not a multiple of {k}")
+    blocks = depth.reshape(hk // k, k, wk // k, k).transpose(0, 2, 1, 3).reshape(hk // k, wk // k, k * k)
+    has_return = blocks > 0
+    count = has_return.sum(axis=2)
+    ordered = np.sort(np.where(has_return, blocks, np.inf), axis=2)
+    middle = np.take_along_axis(ordered, np.maximum(count - 1, 0)[..., None] // 2, axis=2)[..., 0]
+    return np.where(2 * count >= k * k, middle, 0.0)
+
+
 def resolve_noise(config: Mapping) -> dict | None:
     """The noise model's resolved config (every parameter, defaults filled in), or None for `none`."""
     params = noise_params(config)
@@ -157,6 +194,8 @@ def shift_resample(depth: np.ndarray, shift_std_px: float, rng: np.random.Genera
 
     Returns (depth [H, W] float64, valid [H, W] bool). A sample is valid only when every pixel it
     interpolates (non-zero weight) has a return, so that no depth is blended with "no return"."""
+    from scipy import ndimage  # here: validating a config imports this module, and scipy is slow to import
+
     h, w = depth.shape
     shifts = rng.normal(0.0, shift_std_px, size=(2, h, w))
     rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
@@ -265,6 +304,8 @@ def dexnet_draws(shape: tuple[int, int], p: DexnetParams, rng: np.random.Generat
     alpha = float(rng.gamma(p.gamma_shape, p.gamma_scale))
     if rng.random() >= p.gp_rate:
         return alpha, None
+    from scipy import ndimage
+
     gh, gw = math.ceil(h / p.gp_downscale), math.ceil(w / p.gp_downscale)
     grid = rng.normal(0.0, p.gp_sigma_m, size=(gh, gw))
     field = ndimage.zoom(grid, (h / gh, w / gw), order=p.gp_order, mode="reflect", grid_mode=True)
@@ -283,8 +324,11 @@ def apply_dexnet(depth: np.ndarray, p: DexnetParams, rng: np.random.Generator) -
 # ---------------------------------------------------------------- entry point
 
 
-def apply_noise(depth: np.ndarray, params: Mapping, seed: int) -> np.ndarray:
-    """The noisy image [H, W] float32 for a noise config (`name` plus parameters) and a seed."""
+def apply_noise(depth: np.ndarray, params: Mapping, seed: int, sensor_depth: np.ndarray | None = None) -> np.ndarray:
+    """The noisy image [H, W] float32 for a noise config (`name` plus parameters) and a seed. A Kinect whose
+    sensor is k times the image's width (sensor_factor) needs the clean scene at its size too, `sensor_depth`
+    [H k, W k]: the model runs there and the result is reduced to [H, W] (block_median), with no return where
+    `depth` has none."""
     depth = np.asarray(depth)
     if depth.ndim != 2:
         raise ValueError(f"depth must be [H, W], got shape {depth.shape}")
@@ -292,9 +336,21 @@ def apply_noise(depth: np.ndarray, params: Mapping, seed: int) -> np.ndarray:
     if model is None:
         return depth.astype(np.float32, copy=True)
     rng = np.random.default_rng(seed)
-    clean = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float64)
+
+    def cleaned(image):
+        return np.where(np.isfinite(image) & (image > 0), image, 0.0).astype(np.float64)
+
+    clean = cleaned(depth)
     if isinstance(model, KinectParams):
-        noisy = apply_kinect(clean, model, rng)
+        k = model.sensor_factor(depth.shape[1])
+        if k == 1:
+            noisy = apply_kinect(clean, model, rng)
+        else:
+            expected = (depth.shape[0] * k, depth.shape[1] * k)
+            if sensor_depth is None or np.shape(sensor_depth) != expected:
+                raise ValueError(f"noise.sensor_width_px={model.sensor_width_px}: needs the scene rendered at "
+                                 f"{expected[1]}x{expected[0]}, got {None if sensor_depth is None else np.shape(sensor_depth)}")
+            noisy = np.where(clean > 0, block_median(apply_kinect(cleaned(sensor_depth), model, rng), k), 0.0)
     else:
         noisy = apply_dexnet(clean, model, rng)
     return noisy.astype(np.float32)

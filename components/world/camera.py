@@ -31,6 +31,12 @@ class Camera:
         return cls(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]),
                    np.asarray(d["world_from_camera"], dtype=np.float64))
 
+    def scaled(self, k: int) -> "Camera":
+        """The same view with k x k pixels for each of this camera's (a sensor sampled finer): the pixels of
+        block (v, u) cover exactly pixel (v, u) of this camera."""
+        return Camera(self.width * k, self.height * k, self.fx * k, self.fy * k, self.cx * k, self.cy * k,
+                      self.world_from_camera)
+
     def to_dict(self) -> dict:
         return {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy, "cx": self.cx,
                 "cy": self.cy, "world_from_camera": self.world_from_camera.tolist()}

@@ -19,3 +19,4 @@ fill_radius_px: 3.0          # kept dots fill the pixels within this radius (nea
 banding_constant_cm: 35130.0 # z_cm' = C / round(C / round(z_cm) + N(0,1) * std + offset)
 banding_noise_std: 0.16666666666666666  # 1 / 6
 banding_offset: 0.5
+sensor_width_px: 640         # the sensor's own width: the model runs at 640x480 and each 160x120 pixel takes its 4x4 block's median (0: the model at the image's size)

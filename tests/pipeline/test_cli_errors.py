@@ -33,10 +33,12 @@ def _run(tmp_path, *overrides):
     ("+model.path_hole_window=8", "model.path_hole_window must be 0 (off) or an odd number of pixels, got 8"),
     ("model.path_clearance=maybe", "Value 'maybe' is not a valid bool (type str)\n    full_key: model.path_clearance"),
     ("model.path_points=maybe", "Value 'maybe' is not a valid bool (type str)\n    full_key: model.path_points"),
+    ("noise=kinect noise.sensor_width_px=100", "noise.sensor_width_px: must be 0 or a multiple of camera.width (64), "
+                                               "got 100"),
     ("until=enocde", "until: 'enocde' is no stage of this run (its stages: scene, "),
 ])
 def test_invalid_values_are_named(tmp_path, override, message):
-    proc = _run(tmp_path, override)
+    proc = _run(tmp_path, *override.split())
     assert proc.returncode != 0
     assert message in proc.stderr
 

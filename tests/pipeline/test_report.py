@@ -191,6 +191,13 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     # each corpus's own default count is no difference (clutter33, tabletop_3dnet's corpus, has 20 a class)
     assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 20}}) == ""
     assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 50}}) == "50 instances a class"
+    # the Kinect model's sensor size against conf/noise/kinect.yaml's (640 px); a run made before the option ran
+    # the model on the image itself
+    assert training_settings({"noise": {"name": "kinect", "sensor_width_px": 640}}) == ""
+    assert training_settings({"noise": {"name": "kinect", "sensor_width_px": 0}}) == "Kinect at the image's size"
+    assert training_settings({"noise": {"name": "kinect"}}) == "Kinect at the image's size"
+    assert training_settings({"noise": {"name": "kinect", "sensor_width_px": 1280}}) == "Kinect sensor 1280 px wide"
+    assert training_settings({"noise": {"name": "dexnet"}}) == ""
     # the head's widths against the model's own yaml (fcn_pixel: 16 context channels, 64 hidden)
     assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 16, "pixel_hidden": 64}}) == ""
     assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 64, "pixel_hidden": 64}}) == \

@@ -21,6 +21,14 @@ def _step_scene() -> np.ndarray:
     return depth
 
 
+def _image_sized(name: str) -> dict:
+    """A model's config that runs on the given image itself (kinect: sensor_width_px 0, not the 640 px sensor)."""
+    return {"name": name, "sensor_width_px": 0} if name == "kinect" else {"name": name}
+
+
+KINECT_AT_IMAGE = _image_sized("kinect")
+
+
 def _config(name: str) -> dict:
     cfg = yaml.safe_load((CONF / "noise" / f"{name}.yaml").read_text())
     cfg.pop("defaults", None)  # the option's schema (pipeline/schema.py), not a noise setting
@@ -56,6 +64,9 @@ def test_none_resolves_to_null_and_returns_the_clean_image():
     ({"name": "dexnet", "gamma_shape": -1.0}, "noise.gamma_shape"),
     ({"name": "dexnet", "gp_sigma_m": "big"}, "noise.gp_sigma_m"),
     ({"name": "gauss"}, "noise.name"),
+    ({"name": "kinect", "sensor_width_px": -640}, "noise.sensor_width_px"),
+    ({"name": "kinect", "sensor_width_px": 400}, "noise.sensor_width_px"),  # not a multiple of the 160 px image
+    ({"name": "kinect", "sensor_width_px": 80}, "noise.sensor_width_px"),  # coarser than the image
 ])
 def test_bad_keys_and_values_name_the_key(cfg, where):
     with pytest.raises(ValueError, match=re.escape(where)):
@@ -74,9 +85,9 @@ def test_focal_scales_with_width_unless_told_not_to():
 @pytest.mark.parametrize("name", ["kinect", "dexnet"])
 def test_deterministic_per_seed_and_seeds_differ(name):
     depth = _step_scene()
-    a, b = N.apply_noise(depth, {"name": name}, 7), N.apply_noise(depth, {"name": name}, 7)
+    a, b = N.apply_noise(depth, _image_sized(name), 7), N.apply_noise(depth, _image_sized(name), 7)
     assert np.array_equal(a, b)
-    others = [N.apply_noise(depth, {"name": name}, s) for s in (8, 9, 2**62 + 5)]
+    others = [N.apply_noise(depth, _image_sized(name), s) for s in (8, 9, 2**62 + 5)]
     assert all(not np.array_equal(a, o) for o in others)
 
 
@@ -84,7 +95,7 @@ def test_deterministic_per_seed_and_seeds_differ(name):
 @pytest.mark.parametrize("shape, dtype", [((48, 64), np.float32), ((37, 53), np.float64), ((480, 640), np.float32)])
 def test_shape_and_dtype(name, shape, dtype):
     depth = np.random.default_rng(0).uniform(0.5, 1.5, shape).astype(dtype)
-    out = N.apply_noise(depth, {"name": name}, 3)
+    out = N.apply_noise(depth, _image_sized(name), 3)
     assert out.shape == shape and out.dtype == np.float32 and np.isfinite(out).all()
 
 
@@ -94,7 +105,7 @@ def test_zeros_stay_zero(name):
     depth = _step_scene()
     depth[rng.random(depth.shape) < 0.05] = 0.0  # scattered holes too
     for seed in range(5):
-        out = N.apply_noise(depth, {"name": name}, seed)
+        out = N.apply_noise(depth, _image_sized(name), seed)
         assert (out[depth == 0] == 0).all()
         assert (out >= 0).all()
 
@@ -156,7 +167,7 @@ def test_kinect_values_lie_on_the_banding_ladder():
     depth = _step_scene()
     yy = np.arange(H)[:, None] * np.ones(W)
     depth = np.where(depth > 0, depth + 0.002 * yy, 0).astype(np.float32)  # a range of depths
-    out = N.apply_noise(depth, {"name": "kinect"}, 0)
+    out = N.apply_noise(depth, KINECT_AT_IMAGE, 0)
     k = 351.30 / out[out > 0].astype(np.float64)
     assert np.abs(k - np.round(k)).max() < 1e-3  # float32 rounding only; the rungs are 1 apart
     assert len(np.unique(np.round(k))) > 10
@@ -182,7 +193,7 @@ def test_kinect_invalidates_depth_discontinuities_and_keeps_flat_surfaces():
     flat = ~ndimage.binary_dilation(edge | (depth == 0), iterations=6)
     flat[:6], flat[-6:], flat[:, :6], flat[:, -6:] = False, False, False, False
     for seed in range(3):
-        out = N.apply_noise(depth, {"name": "kinect"}, seed)
+        out = N.apply_noise(depth, KINECT_AT_IMAGE, seed)
         assert (out[edge] == 0).mean() > 0.6
         assert (out[flat] > 0).mean() > 0.99
         # where kept, the depth is close to the truth (banding steps of ~3 mm at 1 m, disparity steps ~1 cm)
@@ -260,3 +271,56 @@ def test_kinect_shift_only_resamples_between_returns():
     assert (shifted[valid] >= 0.6 - 1e-9).all() and (shifted[valid] <= 1.0 + 1e-9).all()
     same, _ = N.shift_resample(depth, 0.0, np.random.default_rng(0))
     np.testing.assert_allclose(same, depth)
+
+
+# ---------------------------------------------------------------- a sensor finer than the image
+
+
+def test_block_median_takes_the_lower_middle_return_and_needs_half_the_block():
+    depth = np.array([[1, 2, 0, 0, 4, 4],
+                      [3, 4, 0, 5, 0, 9],
+                      [0, 0, 1, 1, 2, 0],
+                      [0, 7, 1, 0, 0, 0]], dtype=np.float64)
+    out = N.block_median(depth, 2)
+    # blocks: {1,2,3,4} -> 2 (lower middle); {5} of 4 -> none; {4,4,9} -> 4; {7} -> none; {1,1,1} -> 1; {2} -> none
+    np.testing.assert_array_equal(out, [[2, 0, 4], [0, 1, 0]])
+    np.testing.assert_array_equal(N.block_median(depth, 1), depth)
+    with pytest.raises(ValueError, match="multiple"):
+        N.block_median(depth, 4)
+
+
+def test_sensor_factor_and_its_errors():
+    assert N.sensor_factor({"name": "kinect"}, 160) == 4  # the default: a Kinect's 640 px
+    assert N.sensor_factor({"name": "kinect"}, 640) == 1 and N.sensor_factor(KINECT_AT_IMAGE, 160) == 1
+    assert N.sensor_factor({"name": "kinect", "sensor_width_px": 160}, 160) == 1
+    assert N.sensor_factor({"name": "kinect", "sensor_width_px": 640}, 160) == 4
+    assert N.sensor_factor({"name": "dexnet"}, 160) == 1 and N.sensor_factor({"name": "none"}, 160) == 1
+
+
+def test_a_finer_sensor_runs_the_model_at_its_size_then_reduces():
+    """With sensor_width_px = 2 W the model runs on the [2H, 2W] image (with the full-size focal length) and
+    the result is its block median, masked to the image's returns; without the sensor image it refuses."""
+    depth = _step_scene()
+    fine = np.kron(depth, np.ones((2, 2), np.float32))  # the same scene, sampled twice as finely
+    cfg = {"name": "kinect", "sensor_width_px": 2 * W}
+    out = N.apply_noise(depth, cfg, 5, sensor_depth=fine)
+    p = N.noise_params(cfg)
+    expected = N.block_median(N.apply_kinect(fine.astype(np.float64), p, np.random.default_rng(5)), 2)
+    np.testing.assert_array_equal(out, np.where(depth > 0, expected, 0.0).astype(np.float32))
+    assert out.dtype == np.float32 and out.shape == depth.shape and (out[depth == 0] == 0).all()
+    with pytest.raises(ValueError, match=re.escape("noise.sensor_width_px=320: needs the scene rendered at 320x240")):
+        N.apply_noise(depth, cfg, 5)
+    with pytest.raises(ValueError, match="noise.sensor_width_px"):
+        N.apply_noise(depth, cfg, 5, sensor_depth=depth)
+
+
+def test_a_finer_sensor_loses_fewer_returns_at_a_depth_edge():
+    """The point of the option: the 9x9 window of a 160 px wide image spans four times the scene that it
+    spans on a 640 px sensor, so the image-sized model drops more of the returns along the block's edges."""
+    depth = _step_scene()
+    fine = np.kron(depth, np.ones((4, 4), np.float32))
+    lost = {}
+    for sensor in (0, 4 * W):
+        lost[sensor] = np.mean([((N.apply_noise(depth, {"name": "kinect", "sensor_width_px": sensor}, seed,
+                                                sensor_depth=fine) == 0) & (depth > 0)).sum() for seed in range(3)])
+    assert lost[4 * W] < 0.5 * lost[0], lost

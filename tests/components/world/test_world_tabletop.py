@@ -208,3 +208,15 @@ def test_placement_builds_fcl_models_only_for_pairs_whose_discs_meet(corpus):
     for i in range(len(worlds)):
         for j in range(i):
             assert fcl.distance(worlds[i], worlds[j], fcl.DistanceRequest(), fcl.DistanceResult()) >= 0.01 - 1e-6
+
+
+def test_a_scaled_camera_splits_each_pixel_into_a_block_with_the_same_centre():
+    from components.world.camera import Camera
+
+    camera = Camera.from_fov(160, 120, 45.0, eye=(1.0, 0.0, 1.0), target=(0.0, 0.0, 0.5))
+    fine = camera.scaled(4)
+    assert (fine.width, fine.height) == (640, 480)
+    np.testing.assert_array_equal(fine.world_from_camera, camera.world_from_camera)
+    rays, fine_rays = camera.pixel_rays(), fine.pixel_rays()  # z = 1: the means of a block's rays is its centre
+    blocks = fine_rays.reshape(120, 4, 160, 4, 3).mean(axis=(1, 3))
+    np.testing.assert_allclose(blocks, rays, atol=1e-12)
