@@ -164,6 +164,12 @@ def training_settings(config: dict) -> str:
         if sensor_width != _conf_value("noise/kinect.yaml", "sensor_width_px"):
             parts.append("Kinect at the image's size" if sensor_width == 0 else f"Kinect sensor {sensor_width} px wide")
     model = config.get("model") or {}
+    # the context dropout rate where it is on and differs from the model file's (the network's name says whether
+    # it is on at all)
+    dropout, file_dropout = model.get("context_dropout"), \
+        (_conf_value(f"model/{model.get('name')}.yaml", "context_dropout") if "name" in model else None)
+    if dropout and file_dropout and dropout != file_dropout:
+        parts.append(f"context dropout {dropout:g}")
     for key, label in (("context_channels", "context channels"), ("pixel_hidden", "pixel hidden")):
         default = _conf_value(f"model/{model.get('name')}.yaml", key) if "name" in model else None
         if key in model and default is not None and model[key] != default:
@@ -959,7 +965,40 @@ def goal_table(rows: list[dict]) -> tuple[list[str], list[str]]:
                   f"75% of their scene-dependent proposals, so no model can lead it by 25)"
                   if name == CONTEXT_GAIN_GOAL and out_of_reach else "")
                for name, (met, measured) in tally.items() if measured]
-    return lines, summary
+    return lines, summary + replicate_context_gains(rows)
+
+
+def replicate_context_gains(rows: list[dict]) -> list[str]:
+    """The context gain of each setting that was trained more than once (the full model or its context-free
+    baseline, `+train.replicate=N`): the mean scene-dependent accuracy of the full model's replicates minus that of
+    the baseline's, so that a verdict does not rest on one draw of either (each run listed). Rows as goal_table's,
+    with at least GOAL_SD_MIN scene-dependent test proposals."""
+    items, met = [], 0
+    for r in rows:
+        if _is_baseline(r) or r["experiment"].endswith("_untargeted") or r.get("replicate", 0):
+            continue
+        if ((_dependent(r) or {}).get("n_proposals") or 0) < GOAL_SD_MIN:
+            continue
+        cf = find_variant(rows, r, _baseline_variant(r, "context_free"))
+        if cf is None:
+            continue
+        runs = [[x for x in (row, *replicates_of(row, rows)) if (_dependent(x) or {}).get("accuracy") is not None]
+                for row in (r, cf)]
+        if not all(runs) or max(len(x) for x in runs) < 2:
+            continue
+        full, base = ([100 * _dependent(x)["accuracy"] for x in sorted(group, key=lambda x: x.get("replicate", 0))]
+                      for group in runs)
+        gain = float(np.mean(full) - np.mean(base))
+        met += int(gain >= 25.0)
+        items.append(f"  - {r['experiment']}, {_model_name(r)}, noise={r['noise']}, {r['scenes']['train']} scenes, "
+                     f"{r['epochs']} epochs: {np.mean(full):.1f} ({' / '.join(f'{v:.1f}' for v in full)}) minus "
+                     f"{np.mean(base):.1f} ({' / '.join(f'{v:.1f}' for v in base)}) = {gain:+.1f}: "
+                     f"{'met' if gain >= 25.0 else '**not met**'}")
+    if not items:
+        return []
+    return [f"- {CONTEXT_GAIN_GOAL}, over replicates (the mean scene-dependent accuracy of a setting's full-model runs "
+            f"minus that of its context-free baseline's runs, where either was trained more than once): met in {met} "
+            f"of {len(items)} settings", *items]
 
 
 def learning_curves(rows: list[dict]) -> dict[tuple, list[dict]]:

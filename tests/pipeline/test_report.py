@@ -198,6 +198,10 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     assert training_settings({"noise": {"name": "kinect"}}) == "Kinect at the image's size"
     assert training_settings({"noise": {"name": "kinect", "sensor_width_px": 1280}}) == "Kinect sensor 1280 px wide"
     assert training_settings({"noise": {"name": "dexnet"}}) == ""
+    # a context dropout rate other than the model file's (fcn_pixel: 0.5); off is the network's name's business
+    assert training_settings({"model": {"name": "fcn_pixel", "context_dropout": 0.5}}) == ""
+    assert training_settings({"model": {"name": "fcn_pixel", "context_dropout": 0.75}}) == "context dropout 0.75"
+    assert training_settings({"model": {"name": "fcn_pixel", "context_dropout": 0.0}}) == ""
     # the head's widths against the model's own yaml (fcn_pixel: 16 context channels, 64 hidden)
     assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 16, "pixel_hidden": 64}}) == ""
     assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 64, "pixel_hidden": 64}}) == \
@@ -271,6 +275,28 @@ def test_goal_table_says_which_goal_each_row_meets():
     # the new-protocol goals do not apply to the seed's protocol
     mugs = _variant_row("fcn_pixel", 0.9, 0.7)
     assert goal_table([mugs])[0][2].split("|")[6].strip() == "-"
+
+
+
+def test_the_context_gain_over_replicates_uses_every_run_of_the_model_and_of_its_baseline():
+    from pipeline.report import goal_table
+
+    def varied(variant, dependent, replicate=0):
+        row = _variant_row(variant, 0.9, dependent, experiment="varied_tabletop")
+        row.update(base="varied_tabletop", replicate=replicate)
+        return row
+
+    rows = [varied("fcn_pixel", 0.90), varied("fcn_pixel", 0.92, 1), varied("context_free", 0.67),
+            varied("context_free", 0.61, 1), varied("context_free", 0.62, 2)]
+    _, summary = goal_table(rows)
+    # one row at a time: replicate 0 against its own baseline misses (+23.0), replicate 1 meets it (+31.0) ...
+    assert "- context gain >= 25: met in 1 of 2 rows where measured" in summary
+    # ... and over the runs: 91.0 - 63.3 = +27.7
+    head = summary.index(next(line for line in summary if "over replicates" in line))
+    assert "met in 1 of 1 settings" in summary[head]
+    assert summary[head + 1].endswith("91.0 (90.0 / 92.0) minus 63.3 (67.0 / 61.0 / 62.0) = +27.7: met")
+    # a setting trained once, with one baseline run, has no such line
+    assert not any("over replicates" in line for line in goal_table(rows[:1] + rows[2:3])[1])
 
 
 def test_learning_curve_projects_the_image_gain_from_its_largest_sizes():
