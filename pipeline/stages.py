@@ -385,7 +385,7 @@ def _render_key_params(params: dict) -> dict:
           imports=("pybullet", "components.render.depth", "components.render.noise"),
           key_params=_render_key_params, dims={"*": PIXELS})
 def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
-    from components.render.depth import render_depth
+    from components.render.depth import render_depths
     from components.render.noise import apply_noise, resolve_noise, sensor_factor
 
     scene = inputs["scene"]
@@ -395,12 +395,12 @@ def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     noise = resolve_noise(config)  # before rendering: a bad noise key fails at once
     camera = scene_camera(scene)
     k = sensor_factor(config, camera.width)
-    depth = render_depth(scene_geometry(scene), camera, r["backend"], r["near"], r["far"])
+    # a sensor finer than the image (noise.sensor_width_px): the model runs on the scene at the sensor's size too
+    cameras = [camera, camera.scaled(k)] if noise is not None and k > 1 else [camera]
+    depth, *finer = render_depths(scene_geometry(scene), cameras, r["backend"], r["near"], r["far"])
+    sensor = finer[0] if finer else None
     arrays = {"depth": depth.astype(np.float32)}
     if noise is not None:
-        # a sensor finer than the image (noise.sensor_width_px): the model runs on the scene at the sensor's size
-        sensor = render_depth(scene_geometry(scene), camera.scaled(k), r["backend"], r["near"], r["far"]) if k > 1 \
-            else None
         # The noise depends on the scene only (not on its own parameters), so models compare on equal draws.
         arrays = {"depth": apply_noise(depth, noise, derive_seed("noise", scene.key), sensor_depth=sensor),
                   "depth_clean": depth.astype(np.float32)}

@@ -36,12 +36,17 @@ def projection_matrix(camera: Camera, near: float, far: float, pixel_offset: tup
 
 def render_depth_pybullet(scene: SceneGeometry, camera: Camera, near: float = 0.05, far: float = 4.0) -> np.ndarray:
     """TinyRenderer in a private DIRECT client. Returns depth [H, W] float32, 0 where nothing is hit."""
+    return render_depths_pybullet(scene, [camera], near, far)[0]
+
+
+def render_depths_pybullet(scene: SceneGeometry, cameras: list[Camera], near: float = 0.05,
+                           far: float = 4.0) -> list[np.ndarray]:
+    """One depth image per camera from one client: the scene's meshes are written and loaded once (most of a
+    small image's cost), each camera then rendered as render_depth_pybullet would alone."""
     import pybullet
 
     meshes = [scene.obstacle_mesh()] + scene.object_meshes_world()
-    view = GL_FROM_CV @ np.linalg.inv(camera.world_from_camera)
-    # TinyRenderer samples half a pixel off the contract's centres (measured against ray casting).
-    proj = projection_matrix(camera, near, far, pixel_offset=TINY_RENDERER_PIXEL_OFFSET)
+    buffers = []
     with _PYBULLET_LOCK, tempfile.TemporaryDirectory(prefix="reachfcn-render-") as tmp:
         client = pybullet.connect(pybullet.DIRECT)
         try:
@@ -51,17 +56,24 @@ def render_depth_pybullet(scene: SceneGeometry, camera: Camera, near: float = 0.
                 mesh.export(path, file_type="obj", include_normals=False, include_color=False, include_texture=False)
                 shape = pybullet.createVisualShape(pybullet.GEOM_MESH, fileName=path, physicsClientId=client)
                 pybullet.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=client)
-            _, _, _, depth_buffer, _ = pybullet.getCameraImage(
-                camera.width, camera.height, viewMatrix=view.T.reshape(-1).tolist(),
-                projectionMatrix=proj.T.reshape(-1).tolist(), renderer=pybullet.ER_TINY_RENDERER,
-                flags=pybullet.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
+            for camera in cameras:
+                view = GL_FROM_CV @ np.linalg.inv(camera.world_from_camera)
+                # TinyRenderer samples half a pixel off the contract's centres (measured against ray casting).
+                proj = projection_matrix(camera, near, far, pixel_offset=TINY_RENDERER_PIXEL_OFFSET)
+                _, _, _, depth_buffer, _ = pybullet.getCameraImage(
+                    camera.width, camera.height, viewMatrix=view.T.reshape(-1).tolist(),
+                    projectionMatrix=proj.T.reshape(-1).tolist(), renderer=pybullet.ER_TINY_RENDERER,
+                    flags=pybullet.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
+                buffers.append(np.asarray(depth_buffer, dtype=np.float64).reshape(camera.height, camera.width))
         finally:
             pybullet.disconnect(client)
-    buffer = np.asarray(depth_buffer, dtype=np.float64).reshape(camera.height, camera.width)
-    depth = far * near / (far - (far - near) * buffer)
-    # The cleared buffer reads 0.99999994, not 1: anything at the far plane is "no return".
-    depth[buffer >= 1.0 - 1e-6] = 0.0
-    return depth.astype(np.float32)
+    out = []
+    for buffer in buffers:
+        depth = far * near / (far - (far - near) * buffer)
+        # The cleared buffer reads 0.99999994, not 1: anything at the far plane is "no return".
+        depth[buffer >= 1.0 - 1e-6] = 0.0
+        out.append(depth.astype(np.float32))
+    return out
 
 
 def raycast_hits(meshes: list[trimesh.Trimesh], camera: Camera):
@@ -101,8 +113,14 @@ def render_depth_raycast(scene: SceneGeometry, camera: Camera, near: float = 0.0
 
 def render_depth(scene: SceneGeometry, camera: Camera, backend: str = "pybullet", near: float = 0.05,
                  far: float = 4.0) -> np.ndarray:
+    return render_depths(scene, [camera], backend, near, far)[0]
+
+
+def render_depths(scene: SceneGeometry, cameras: list[Camera], backend: str = "pybullet", near: float = 0.05,
+                  far: float = 4.0) -> list[np.ndarray]:
+    """render_depth for several cameras of one scene (the pybullet backend loads the scene once)."""
     if backend == "pybullet":
-        return render_depth_pybullet(scene, camera, near, far)
+        return render_depths_pybullet(scene, cameras, near, far)
     if backend == "raycast":
-        return render_depth_raycast(scene, camera, near, far)
+        return [render_depth_raycast(scene, camera, near, far) for camera in cameras]
     raise ValueError(f"render.backend={backend!r}: must be 'pybullet' or 'raycast'")

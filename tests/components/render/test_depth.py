@@ -49,3 +49,18 @@ def test_no_return_is_zero_and_bad_backend_is_named():
     assert not render_depth(scene, camera, "pybullet").any()
     with pytest.raises(ValueError, match="render.backend"):
         render_depth(scene, camera, "blender")
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "raycast"])
+def test_several_cameras_of_one_scene_render_as_each_alone(backend):
+    """render_depths loads the scene once for all its cameras (the Kinect model's finer sensor image beside the
+    image's own): the same images, bit for bit, as one render_depth per camera."""
+    from components.render.depth import render_depths
+
+    scene = _scene()
+    camera = Camera.from_fov(64, 48, 45.0, (1.35, 0, 0.75), (0.55, 0, 0))
+    cameras = [camera, camera.scaled(4), camera]
+    together = render_depths(scene, cameras, backend)
+    for image, alone in zip(together, (render_depth(scene, c, backend) for c in cameras)):
+        assert image.dtype == np.float32 and np.array_equal(image, alone)
+    assert together[1].shape == (192, 256)
