@@ -8,11 +8,12 @@ reference) and on those by reason (0 reachable, 2 gripper in collision, 3 path i
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
-import zarr
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 REASONS = ((0, "reachable"), (1, "no IK"), (2, "gripper"), (3, "path"))
 
@@ -21,10 +22,10 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("run_dirs", nargs="+")
     args = parser.parse_args()
+    from benchmarks.stored_run import StoredRun
+
     for run in args.run_dirs:
-        manifest = json.loads((Path(run) / "manifest.json").read_text())
-        task = next(t for t in manifest["tasks"] if t["stage"] == "evaluate")
-        group = zarr.open_group(task["path"], mode="r")["proposals"]
+        group = StoredRun(run).artifact("evaluate")["proposals"]
         p, y, reason, reference = (np.asarray(group[k][...]) for k in ("p", "reachable", "reason", "reference"))
         y = y.astype(bool)
         right = (p >= 0.5) == y

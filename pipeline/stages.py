@@ -366,19 +366,20 @@ def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                         "label_seconds": time.perf_counter() - started})
 
 
-# Noise settings added after runs were made, left out of render's key and attrs where off, so that those runs keep
-# their keys and bytes.
+def without_late_options(settings: dict | None, late: dict) -> dict | None:
+    """`settings` less the options added after runs were made (`late`: name -> its "off" value) where they are off,
+    so that a key or attrs holding them are those of the runs made before each option."""
+    if settings is None:
+        return None
+    return {k: v for k, v in settings.items() if not (k in late and v == late[k])}
+
+
+# Noise settings added after runs were made, left out of render's key and attrs where off.
 NOISE_LATE_OPTIONS = {"sensor_width_px": 0}
 
 
-def _without_late_noise_options(noise: dict | None) -> dict | None:
-    if noise is None:
-        return None
-    return {k: v for k, v in noise.items() if not (k in NOISE_LATE_OPTIONS and v == NOISE_LATE_OPTIONS[k])}
-
-
 def _render_key_params(params: dict) -> dict:
-    return {**params, "noise": _without_late_noise_options(params["noise"])}
+    return {**params, "noise": without_late_options(params["noise"], NOISE_LATE_OPTIONS)}
 
 
 @register("render", "2", reads=("render", "noise"), inputs=("scene",),
@@ -396,7 +397,7 @@ def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     camera = scene_camera(scene)
     k = sensor_factor(config, camera.width)
     # a sensor finer than the image (noise.sensor_width_px): the model runs on the scene at the sensor's size too
-    cameras = [camera, camera.scaled(k)] if noise is not None and k > 1 else [camera]
+    cameras = [camera, camera.scaled(k)] if k > 1 else [camera]
     depth, *finer = render_depths(scene_geometry(scene), cameras, r["backend"], r["near"], r["far"])
     sensor = finer[0] if finer else None
     arrays = {"depth": depth.astype(np.float32)}
@@ -404,7 +405,7 @@ def render_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
         # The noise depends on the scene only (not on its own parameters), so models compare on equal draws.
         arrays = {"depth": apply_noise(depth, noise, derive_seed("noise", scene.key), sensor_depth=sensor),
                   "depth_clean": depth.astype(np.float32)}
-    return StageOutput(arrays, {"noise": _without_late_noise_options(noise), "backend": r["backend"]})
+    return StageOutput(arrays, {"noise": without_late_options(noise, NOISE_LATE_OPTIONS), "backend": r["backend"]})
 
 
 @register("encode", "1", reads=(), inputs=("render", "grasps", "plan_check"), imports=("components.learn.encode",),
@@ -504,8 +505,8 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
 # the surfaces, which the default model (fcn_pixel) reads its own features at (session 24).
 PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint", "path_clearance": "clearance",
                      "path_hole_window": "hole_window", "path_points": "points"}
-# the options added after runs were made: absent from keys and attrs when off, so that those keep their bytes
-PATH_LATE_OPTIONS = ("hole_window", "points")
+# the options added after runs were made (name -> "off"): absent from keys and attrs when off
+PATH_LATE_OPTIONS = {"hole_window": 0, "points": False}
 
 
 def path_settings(path_params) -> dict:
@@ -513,11 +514,7 @@ def path_settings(path_params) -> dict:
     (PATH_LATE_OPTIONS) where off, so that runs made before those options keep their keys and bytes."""
     from dataclasses import asdict
 
-    settings = asdict(path_params)
-    for option in PATH_LATE_OPTIONS:
-        if not settings[option]:
-            del settings[option]
-    return settings
+    return without_late_options(asdict(path_params), PATH_LATE_OPTIONS)
 
 
 def path_channel_params(model: dict):

@@ -34,15 +34,11 @@ def projection_matrix(camera: Camera, near: float, far: float, pixel_offset: tup
     ])
 
 
-def render_depth_pybullet(scene: SceneGeometry, camera: Camera, near: float = 0.05, far: float = 4.0) -> np.ndarray:
-    """TinyRenderer in a private DIRECT client. Returns depth [H, W] float32, 0 where nothing is hit."""
-    return render_depths_pybullet(scene, [camera], near, far)[0]
-
-
 def render_depths_pybullet(scene: SceneGeometry, cameras: list[Camera], near: float = 0.05,
                            far: float = 4.0) -> list[np.ndarray]:
-    """One depth image per camera from one client: the scene's meshes are written and loaded once (most of a
-    small image's cost), each camera then rendered as render_depth_pybullet would alone."""
+    """TinyRenderer in a private DIRECT client: one depth image [H, W] float32 per camera, 0 where nothing is hit.
+    The scene's meshes are written and loaded once (most of a small image's cost), each camera then rendered as
+    it would be alone."""
     import pybullet
 
     meshes = [scene.obstacle_mesh()] + scene.object_meshes_world()
