@@ -10,12 +10,17 @@ import numpy as np
 import pytest
 
 from tests import contract_checks as cc
+from tests.conftest import in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "path", "train", "evaluate"}
 
 
-def run_pipeline(run_dir: Path, store: Path, *overrides: str, check: bool = True) -> subprocess.CompletedProcess:
+def run_pipeline(run_dir: Path, store: Path, *overrides: str, check: bool = True,
+                 default_executor: bool = False) -> subprocess.CompletedProcess:
+    """The smoke DAG with overrides, its tasks in the pipeline process (tests/conftest.py in_process) unless
+    `default_executor`: the run CI's smoke DAG is, with the default worker processes."""
+    overrides = overrides if default_executor else tuple(in_process(overrides))
     cmd = [sys.executable, "-m", "pipeline", "+experiment=smoke", f"hydra.run.dir={run_dir}",
            f"store.root={store}", "progress=false", *overrides]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
@@ -28,7 +33,7 @@ def run_pipeline(run_dir: Path, store: Path, *overrides: str, check: bool = True
 def smoke(tmp_path_factory):
     base = tmp_path_factory.mktemp("smoke")
     store = base / "store"
-    run_pipeline(base / "run1", store)
+    run_pipeline(base / "run1", store, default_executor=True)
     return base, store, cc.load_manifest(base / "run1")
 
 
@@ -60,7 +65,7 @@ def test_manifest_covers_all_stages_with_metrics(smoke):
 
 def test_rerun_is_all_cached_and_partial_changes_recompute_only_downstream(smoke):
     base, store, first = smoke
-    run_pipeline(base / "run2", store)
+    run_pipeline(base / "run2", store, default_executor=True)
     again = cc.load_manifest(base / "run2")
     assert all(t["status"] == "cached" for t in again["tasks"])
     assert [t["key"] for t in again["tasks"]] == [t["key"] for t in first["tasks"]]

@@ -16,7 +16,8 @@ sys.path.insert(0, str(ROOT / "tests" / "components" / "corpus"))
 from mesh_folders import make_3dnet  # noqa: E402
 
 STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "path", "train", "evaluate"}
-SMALL = ["train.max_epochs=1", "model.width=0.0625", "grasps.max_proposals=200", "progress=false"]
+SMALL = ["train.max_epochs=1", "model.width=0.0625", "grasps.max_proposals=200", "progress=false",
+         "executor=sync"]  # tasks in-process: tests/conftest.py in_process
 
 
 def run(run_dir: Path, store: Path, *overrides: str) -> dict:

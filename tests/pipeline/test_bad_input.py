@@ -17,6 +17,7 @@ import torch
 import zarr
 
 from pipeline.engine.store import Store
+from tests.conftest import in_process
 from tests.pipeline.test_faults import ROOT, manifest, n_artifacts, snapshot
 
 PANDA = Path(pybullet_data.getDataPath()) / "franka_panda"
@@ -24,7 +25,8 @@ TINY = ["+experiment=smoke", "scene.n_train=1", "scene.n_val=1", "scene.n_test=1
 
 
 def pipeline(run_dir: Path, store: Path | str, *overrides: str, base=TINY) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "pipeline", *base, f"hydra.run.dir={run_dir}", f"store.root={store}", *overrides]
+    cmd = [sys.executable, "-m", "pipeline", *base, f"hydra.run.dir={run_dir}", f"store.root={store}",
+           *in_process(overrides)]  # tasks in-process unless the test sets the executor (tests/conftest.py)
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=150)
 
 

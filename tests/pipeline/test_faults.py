@@ -16,6 +16,7 @@ import psutil
 import pytest
 
 from pipeline.engine.store import Store
+from tests.conftest import in_process
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["+experiment=smoke", "scene.n_train=2", "scene.n_val=1", "scene.n_test=1", "progress=false"]
@@ -23,7 +24,9 @@ TIMEOUT = 150  # seconds, for any one pipeline process (each runs in ~15 s on 2 
 
 
 def command(run_dir: Path, store: Path | str, *overrides: str) -> list[str]:
-    return [sys.executable, "-m", "pipeline", *SMALL, f"hydra.run.dir={run_dir}", f"store.root={store}", *overrides]
+    """Tasks in the pipeline process unless the overrides choose an executor (tests/conftest.py in_process)."""
+    return [sys.executable, "-m", "pipeline", *SMALL, f"hydra.run.dir={run_dir}", f"store.root={store}",
+            *in_process(overrides)]
 
 
 def run(run_dir: Path, store: Path | str, *overrides: str) -> subprocess.CompletedProcess:
@@ -89,8 +92,9 @@ def test_killed_pipeline_resumes_to_identical_bytes(tmp_path, reference):
     _, expected, first = reference
     total = len(first["tasks"])
     store = tmp_path / "store"
-    proc = subprocess.Popen(command(tmp_path / "killed", store), cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    # the default executor: the pipeline process dies with its worker processes mid-task
+    proc = subprocess.Popen(command(tmp_path / "killed", store, "executor=processes"), cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         seen = wait_for(proc, store, at_least=8)
         proc.send_signal(signal.SIGKILL)
@@ -151,7 +155,7 @@ def test_killed_worker_is_replaced_and_results_are_identical(tmp_path, reference
 def test_two_runs_on_one_store_at_once(tmp_path, reference):
     _, expected, first = reference
     store = tmp_path / "store"
-    procs = [subprocess.Popen(command(tmp_path / f"run{i}", store, "executor.n_workers=1"), cwd=ROOT,
+    procs = [subprocess.Popen(command(tmp_path / f"run{i}", store, "executor=processes", "executor.n_workers=1"), cwd=ROOT,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for i in range(2)]
     try:
         outs = [p.communicate(timeout=TIMEOUT)[0] for p in procs]

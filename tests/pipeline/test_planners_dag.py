@@ -59,7 +59,7 @@ def runs(tmp_path_factory):
     for planner in PLANNERS:
         cmd = [sys.executable, "-m", "pipeline", "+experiment=smoke", f"hydra.run.dir={base / planner}",
                f"store.root={store}", "progress=false", f"planner={planner}", *SMALL,
-               "until=[encode,reference]"]  # the labels and what reads them per scene: no training needed here
+               "until=[encode,reference]", "executor=sync"]  # the labels and what reads them per scene: no training needed here
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
         assert proc.returncode == 0, f"{planner}:\n{proc.stdout}\n{proc.stderr}"
         out[planner] = cc.load_manifest(base / planner)

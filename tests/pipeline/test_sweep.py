@@ -6,7 +6,7 @@ import sys
 from tests.pipeline.test_faults import ROOT, snapshot
 
 ROWS = ["+experiment=smoke", "baseline=none,blind", "scene.n_train=2", "scene.n_val=1", "scene.n_test=1",
-        "train.max_epochs=1", "progress=false"]
+        "train.max_epochs=1", "progress=false", "executor=sync"]  # tasks in-process: tests/conftest.py in_process
 
 
 def sweep(tmp_path, name, *extra):
