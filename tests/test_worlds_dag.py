@@ -10,18 +10,19 @@ import numpy as np
 import pytest
 
 from tests import contract_checks as cc
+from tests.conftest import in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "components" / "corpus"))
 from mesh_folders import make_3dnet  # noqa: E402
 
 STAGES = {"scene", "grasps", "ik", "prune", "plan_check", "reference", "render", "encode", "path", "train", "evaluate"}
-SMALL = ["train.max_epochs=1", "model.width=0.0625", "grasps.max_proposals=200", "progress=false",
-         "executor=sync"]  # tasks in-process: tests/conftest.py in_process
+SMALL = ["train.max_epochs=1", "model.width=0.0625", "grasps.max_proposals=200", "progress=false"]
 
 
 def run(run_dir: Path, store: Path, *overrides: str) -> dict:
-    cmd = [sys.executable, "-m", "pipeline", *overrides, *SMALL, f"hydra.run.dir={run_dir}", f"store.root={store}"]
+    cmd = [sys.executable, "-m", "pipeline", *in_process([*overrides, *SMALL]), f"hydra.run.dir={run_dir}",
+           f"store.root={store}"]
     start = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"pipeline failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"

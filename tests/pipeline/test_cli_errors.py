@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import in_process
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -54,9 +56,9 @@ def test_a_failing_sweep_row_is_recorded_and_the_others_run(tmp_path):
 
     sweep = tmp_path / "sweep"
     proc = subprocess.run(
-        [sys.executable, "-m", "pipeline", "-m", "+experiment=smoke", "scene.n_objects=-1,3", "scene.n_train=1",
-         "scene.n_val=1", "scene.n_test=1", "train.max_epochs=1", f"store.root={tmp_path / 'store'}",
-         f"hydra.sweep.dir={sweep}", "progress=false", "executor=sync"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+        [sys.executable, "-m", "pipeline", "-m", *in_process(["+experiment=smoke", "scene.n_objects=-1,3",
+         "scene.n_train=1", "scene.n_val=1", "scene.n_test=1", "train.max_epochs=1", f"store.root={tmp_path / 'store'}",
+         f"hydra.sweep.dir={sweep}", "progress=false"])], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1, proc.stderr[-2000:]
     summary = json.loads((sweep / "sweep_summary.json").read_text())
     assert (summary["n_rows"], summary["n_ok"], summary["n_failed"]) == (2, 1, 1)

@@ -14,7 +14,7 @@ from pipeline.engine.graph import per_item_order
 from pipeline.engine.stage import Stage
 from pipeline.stages import STAGES
 from tests import contract_checks as cc
-from tests.conftest import compose_config
+from tests.conftest import compose_config, in_process
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["scene.n_train=3", "scene.n_val=0", "scene.n_test=2", "train.max_epochs=1"]
@@ -58,8 +58,8 @@ def runs(tmp_path_factory):
     out = {}
     for planner in PLANNERS:
         cmd = [sys.executable, "-m", "pipeline", "+experiment=smoke", f"hydra.run.dir={base / planner}",
-               f"store.root={store}", "progress=false", f"planner={planner}", *SMALL,
-               "until=[encode,reference]", "executor=sync"]  # the labels and what reads them per scene: no training needed here
+               f"store.root={store}", "progress=false", f"planner={planner}",
+               *in_process([*SMALL, "until=[encode,reference]"])]  # the labels and what reads them: no training here
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
         assert proc.returncode == 0, f"{planner}:\n{proc.stdout}\n{proc.stderr}"
         out[planner] = cc.load_manifest(base / planner)

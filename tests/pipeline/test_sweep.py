@@ -3,14 +3,15 @@ import json
 import subprocess
 import sys
 
+from tests.conftest import in_process
 from tests.pipeline.test_faults import ROOT, snapshot
 
 ROWS = ["+experiment=smoke", "baseline=none,blind", "scene.n_train=2", "scene.n_val=1", "scene.n_test=1",
-        "train.max_epochs=1", "progress=false", "executor=sync"]  # tasks in-process: tests/conftest.py in_process
+        "train.max_epochs=1", "progress=false"]
 
 
 def sweep(tmp_path, name, *extra):
-    proc = subprocess.run([sys.executable, "-m", "pipeline", "-m", *ROWS, *extra,
+    proc = subprocess.run([sys.executable, "-m", "pipeline", "-m", *in_process([*ROWS, *extra]),
                            f"store.root={tmp_path / name / 'store'}", f"hydra.sweep.dir={tmp_path / name / 'sweep'}"],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     return proc, [json.loads((tmp_path / name / "sweep" / str(i) / "manifest.json").read_text())
