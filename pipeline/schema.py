@@ -171,7 +171,7 @@ def _learn_schemas():
     key = lambda f: f.metadata.get("key", "")  # noqa: E731
     model = params_schema(TrainParams, "ModelSchema", keep=lambda f: key(f).startswith("model."),
                           extra=(("name", str), ("blank_depth", bool), ("ik_channels", bool),
-                                 ("path_channels", bool), ("path_clearance", bool)))
+                                 ("path_channels", bool), ("path_clearance", bool), ("path_samples", int)))
     assert {f.name for f in fields(model)} >= set(MODEL_ARCHITECTURE_KEYS)
     loss = params_schema(TrainParams, "LossSchema", keep=lambda f: key(f).startswith("loss."))
     # train.seed / train.num_threads come from the stage (the data's keys, the executor), not the config

@@ -493,10 +493,11 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
     return patience
 
 
-# `+model.path_samples=N` (configurations along each path, a multiple of 4), `+model.path_footprint=arm` (none |
-# all | arm: which spheres' gap reads their image footprint) and `model.path_clearance` (a third group of
-# channels: the spheres' 3D clearance from the visible surfaces; true in conf/model/fcn_pixel.yaml):
-# components/learn/path_channels.py; absent, PathChannelParams' defaults (8, none, false). Checked whatever
+# `model.path_samples=N` (configurations along each path, a multiple of 4; 32 in conf/model/fcn_pixel.yaml since
+# session 27), `+model.path_footprint=arm` (none | all | arm: which spheres' gap reads their image footprint) and
+# `model.path_clearance` (a third group of channels: the spheres' 3D clearance from the visible surfaces; true in
+# conf/model/fcn_pixel.yaml): components/learn/path_channels.py; absent (another model's file, or a run made before
+# the key), PathChannelParams' defaults (8, none, false). Checked whatever
 # model.path_channels says, read only where it is true (the default model's file sets path_clearance, and
 # `model.path_channels=false` must still give the seed's channels).
 # `+model.path_hole_window=9` (odd pixels; 0 off): holes in the depth image read as the nearest return within that

@@ -121,6 +121,21 @@ def test_the_depth_planner_baseline_scores_a_finished_run(smoke):
     assert "| depth path check, thickness 0.03, approach 0.2 |" in proc.stdout and "the run's model" in proc.stdout
 
 
+def test_the_path_channel_probe_scores_settings_on_a_finished_run(smoke):
+    """benchmarks/path_channel_probe.py recomputes the path channels of a run's scenes for each setting given and
+    scores a small per-proposal MLP over them on the test scenes: one line a setting, accuracies in percent."""
+    base, _, _ = smoke
+    proc = subprocess.run([sys.executable, "benchmarks/path_channel_probe.py", str(base / "run1"), "2",
+                           '{"clearance": true}', '{"clearance": true, "samples": 16}', "--epochs", "1"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stdout.splitlines() if "seeds 0 | 1:" in line]
+    assert len(lines) == 2 and lines[1].startswith('{"clearance": true, "samples": 16}')
+    values = [float(v) for line in lines for v in line.split("seeds 0 | 1: ")[1].replace("|", "/").split("/")
+              if v.strip() != "nan"]
+    assert values and all(0.0 <= v <= 100.0 for v in values)
+
+
 def test_ik_channels_alone_and_the_seeds_eight_channels(smoke):
     """`model.path_channels=false` retrains on the same labels with the IK channels only (8 + J + 1 inputs),
     evaluate reads the ik artifacts but no scene, and the predictor given a test scene's IK solutions

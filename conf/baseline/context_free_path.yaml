@@ -8,3 +8,4 @@ defaults:
 model:
   path_channels: true
   path_clearance: true  # as the default model reads them (conf/model/fcn_pixel.yaml)
+  path_samples: 32

@@ -20,6 +20,11 @@ path_channels: true  # needs ik_channels (the path ends in each goal's IK soluti
 # the robot's spheres from the visible surfaces (4 more channels; the default since session 17,
 # docs/experiments.md). false: the 8 path channels of sessions 14-16. Read only with path_channels.
 path_clearance: true
+# Configurations along each path that the path channels read (a multiple of 4; 8 before session 27): 32 puts a
+# sample every ~3% of the path, so that an obstacle the arm sweeps through between two samples is seen. On
+# varied_tabletop at 600 scenes it lifts the full model from 94.1 / 92.5 to 95.5 / 94.6 (overall /
+# scene-dependent) at ~0.13 s more a scene in the path stage (docs/experiments.md, session 27).
+path_samples: 32
 # Each proposal's context (the FCN's 16 channels at its pixel) zeroed with this chance in training, so that the
 # head cannot lean on the context where the proposal's own values decide (the default since session 23): level
 # overall and higher on the scene-dependent proposals on every row measured, e.g. tabletop_mugs with Kinect

@@ -30,7 +30,7 @@ def _run(tmp_path, *overrides):
     ("device=tpu", "device='tpu'"),
     ("device=cuda:x", "device='cuda:x': must be 'cpu', 'cuda' or 'cuda:N'"),
     ("+executor.train_device=cuda:one", "executor.train_device='cuda:one': must be"),
-    ("+model.path_samples=30", "model.path_samples must be a positive multiple of 4 (the path's 4 parts), got 30"),
+    ("model.path_samples=30", "model.path_samples must be a positive multiple of 4 (the path's 4 parts), got 30"),
     ("+model.path_footprint=maybe", "model.path_footprint must be one of none, all, arm, got 'maybe'"),
     ("+model.path_hole_window=8", "model.path_hole_window must be 0 (off) or an odd number of pixels, got 8"),
     ("model.path_clearance=maybe", "Value 'maybe' is not a valid bool (type str)\n    full_key: model.path_clearance"),

@@ -209,16 +209,18 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     # the path channels' settings, where the model reads them, against the default model's yaml (fcn_pixel:
     # path_clearance true) or else PathChannelParams' defaults; the per-pixel twin (pixel_mlp) alike
     path = {"name": "fcn_pixel", "ik_channels": True, "path_channels": True}
-    assert training_settings({"model": {**path, "path_samples": 8, "path_footprint": "none", "path_clearance": True}}) == ""
-    assert training_settings({"model": {**path, "name": "pixel_mlp", "path_clearance": True}}) == ""
-    assert training_settings({"model": {**path, "path_samples": 32, "path_clearance": False}}) == \
-        "path samples 32, path clearance false"
-    assert training_settings({"model": {**path, "path_footprint": "arm", "path_clearance": True}}) == \
-        "path footprint arm"
-    assert training_settings({"model": {**path, "path_hole_window": 9, "path_clearance": True}}) == "path hole window 9"
-    assert training_settings({"model": {**path, "path_points": True, "path_clearance": True}}) == "path points true"
-    # a run made before the key (sessions 14-16) read no clearance
-    assert training_settings({"model": path}) == "path clearance false"
+    assert training_settings({"model": {**path, "path_samples": 32, "path_footprint": "none", "path_clearance": True}}) == ""
+    assert training_settings({"model": {**path, "name": "pixel_mlp", "path_samples": 32, "path_clearance": True}}) == ""
+    assert training_settings({"model": {**path, "path_samples": 16, "path_clearance": False}}) == \
+        "path samples 16, path clearance false"
+    # a run made before session 27 (no path_samples in its config) read 8 samples
+    assert training_settings({"model": {**path, "path_clearance": True}}) == "path samples 8"
+    now = {**path, "path_samples": 32, "path_clearance": True}
+    assert training_settings({"model": {**now, "path_footprint": "arm"}}) == "path footprint arm"
+    assert training_settings({"model": {**now, "path_hole_window": 9}}) == "path hole window 9"
+    assert training_settings({"model": {**now, "path_points": True}}) == "path points true"
+    # a run made before the keys (sessions 14-16) read 8 samples and no clearance
+    assert training_settings({"model": path}) == "path samples 8, path clearance false"
     assert training_settings({"model": {**path, "path_channels": False, "path_samples": 32}}) == ""
     default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
     alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
