@@ -22,8 +22,9 @@ path_channels: true  # needs ik_channels (the path ends in each goal's IK soluti
 path_clearance: true
 # Configurations along each path that the path channels read (a multiple of 4; 8 before session 27): 32 puts a
 # sample every ~3% of the path, so that an obstacle the arm sweeps through between two samples is seen. On
-# varied_tabletop at 600 scenes it lifts the full model from 94.1 / 92.5 to 95.5 / 94.6 (overall /
-# scene-dependent) at ~0.13 s more a scene in the path stage (docs/experiments.md, session 27).
+# varied_tabletop at 600 scenes it lifts the full model from 94.1 / 92.2 to 95.5 / 94.6 (overall /
+# scene-dependent), tabletop_mugs by 0.4; the path stage takes 0.34 s a main-job scene instead of 0.13
+# (docs/experiments.md and docs/benchmarks.md, session 27).
 path_samples: 32
 # Each proposal's context (the FCN's 16 channels at its pixel) zeroed with this chance in training, so that the
 # head cannot lean on the context where the proposal's own values decide (the default since session 23): level

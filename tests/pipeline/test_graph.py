@@ -97,6 +97,9 @@ def test_path_channels_are_per_scene_and_shared_by_models_that_read_them_alike(b
     # their own settings, and the labels' planner (which they do not read) does not
     assert path_keys("model.path_clearance=false") != default
     assert not set(path_keys("model.path_samples=16").values()) & set(default.values())
+    # 32 samples a path is the default model's (conf/model/fcn_pixel.yaml, session 27); 8, the old default, is not
+    assert path_keys("model.path_samples=32") == default
+    assert not set(path_keys("model.path_samples=8").values()) & set(default.values())
     # hole filling: its own keys when on; off (0) is the key of the runs made before the option
     assert not set(path_keys("+model.path_hole_window=9").values()) & set(default.values())
     assert path_keys("+model.path_hole_window=0") == default
