@@ -38,6 +38,9 @@ def main() -> None:
 
     torch.set_num_threads(1)
     run = StoredRun(args.run_dir)
+    if ((run.manifest.get("config") or {}).get("model") or {}).get("blank_depth"):
+        raise SystemExit(f"{args.run_dir}: a depth-blanked run; the probe reads the rendered depth (give it a run of "
+                         "the full model)")
     settings = [PathChannelParams(**json.loads(s)) for s in args.settings]
     robot = None
     seconds = np.zeros(len(settings))
@@ -73,7 +76,7 @@ def main() -> None:
     y_test, reason = labels("test", None)
     reference = np.concatenate([np.asarray(run.open(r).artifact["reachable"]) for r in run.rows("reference", "test")])
     dependent = reference.astype(bool) != y_test
-    n_scenes = args.n_train + len(run.rows("path", "test"))
+    n_scenes = len(run.rows("path", "train", args.n_train)) + len(run.rows("path", "test"))
     print(f"path channel seconds a scene (one thread): {', '.join(f'{s / n_scenes:.3f}' for s in seconds)}")
     for i, params in enumerate(settings):
         x_train = np.concatenate([train_base, train_channels[i]], axis=1).astype(np.float32)

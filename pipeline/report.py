@@ -127,7 +127,7 @@ def network_name(model: dict) -> str:
     return network
 
 
-def training_settings(config: dict) -> str:
+def training_settings(config: dict, path: bool = True) -> str:
     """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha of the
     experiment's file or else conf/config.yaml, weight decay of conf/config.yaml, the corpus's own instances a
     class, the model's own context channels and pixel-path width; a constant rate and no weight average and no reason loss, which are absent there),
@@ -179,7 +179,7 @@ def training_settings(config: dict) -> str:
     # PathChannelParams' defaults
     from pipeline.stages import PATH_CHANNEL_KEYS
 
-    if model.get("path_channels"):
+    if path and model.get("path_channels"):
         from components.learn.path_params import PathChannelParams
 
         params_defaults = PathChannelParams()
@@ -232,6 +232,10 @@ def summarise(manifest_path: Path) -> dict | None:
         "epochs": (config.get("train") or {}).get("max_epochs"), "scenes": counts, "metrics": metrics,
         "replicate": int((config.get("train") or {}).get("replicate", 0) or 0),
         "training": ", ".join(p for p in (training_settings(config), older_labels(tasks)) if p),
+        # the same less the path channels' settings: what a baseline that reads no path channels must share
+        "training_apart_from_path": ", ".join(p for p in (training_settings(config, path=False), older_labels(tasks))
+                                              if p),
+        "reads_path": bool(model.get("path_channels")),
         "labels": labelled_scenes(tasks),
         "label_noise": float(np.mean(label_noise)) if label_noise else None,
         "seconds": manifest.get("seconds"), "tasks": tasks,
@@ -395,8 +399,11 @@ def replicates_of(row: dict, rows: list[dict]) -> list[dict]:
 
 def _same_training(a: dict, b: dict) -> bool:
     """Trained alike: the same network width, the same non-default training settings and the same labelled
-    scenes (rows without a fingerprint, as in tests, compare on the rest)."""
-    return (_widths_match(a, b) and a.get("training", "") == b.get("training", "")
+    scenes (rows without a fingerprint, as in tests, compare on the rest). Where one of the two reads no path
+    channels (the scene-blind context-free baseline), the path channels' settings are not part of it: a model
+    with `model.path_samples=8` pairs with the same context-free runs as the default."""
+    key = "training" if a.get("reads_path", True) and b.get("reads_path", True) else "training_apart_from_path"
+    return (_widths_match(a, b) and a.get(key, a.get("training", "")) == b.get(key, b.get("training", ""))
             and a.get("labels") == b.get("labels"))
 
 

@@ -222,6 +222,7 @@ def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     # a run made before the keys (sessions 14-16) read 8 samples and no clearance
     assert training_settings({"model": path}) == "path samples 8, path clearance false"
     assert training_settings({"model": {**path, "path_channels": False, "path_samples": 32}}) == ""
+    assert training_settings({"model": {**path, "path_samples": 8, "path_clearance": True}}, path=False) == ""
     default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
     alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
     wide_blind = {**_variant_row("blind", 0.87, 0.8), "training": "", "width": 0.5}
@@ -594,3 +595,19 @@ def test_a_verdict_needs_its_scene_dependent_lead_clear_of_zero_where_the_propos
                 "reference": reference}
 
     assert all(ok for _, ok in baseline_checks(full, rows, load=spread))
+
+
+def test_path_settings_do_not_keep_a_model_from_its_scene_blind_baseline():
+    """A full model with other path settings (model.path_samples=8) pairs with the context-free runs that read no
+    path channels, as the default does, but not with a per-pixel twin or a blanked model that read other ones."""
+    from pipeline.report import _same_training
+
+    eight = {"training": "path samples 8", "training_apart_from_path": "", "reads_path": True}
+    scene_blind = {"training": "", "training_apart_from_path": "", "reads_path": False}
+    twin_32 = {"training": "", "training_apart_from_path": "", "reads_path": True}
+    assert _same_training(eight, scene_blind) and _same_training(scene_blind, eight)
+    assert not _same_training(eight, twin_32)
+    assert _same_training(eight, {**twin_32, "training": "path samples 8"})
+    # another training setting still keeps them apart
+    assert not _same_training(eight, {**scene_blind, "training": "loss.alpha=0.5",
+                                      "training_apart_from_path": "loss.alpha=0.5"})
