@@ -65,10 +65,9 @@ def main() -> None:
         return [np.concatenate(c) for c in channels], np.concatenate(base)
 
     def labels(role: str, limit: int | None):
-        rows = run.rows("plan_check", role, limit)
-        y = np.concatenate([np.asarray(run.open(r).artifact["reachable"]) for r in rows]).astype(bool)
-        reason = np.concatenate([np.asarray(run.open(r).artifact["reason"]) for r in rows])
-        return y, reason
+        labelled = [run.open(r).artifact for r in run.rows("plan_check", role, limit)]
+        y = np.concatenate([np.asarray(a["reachable"]) for a in labelled]).astype(bool)
+        return y, np.concatenate([np.asarray(a["reason"]) for a in labelled])
 
     train_channels, train_base = features("train", args.n_train)
     test_channels, test_base = features("test", None)

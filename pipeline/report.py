@@ -1332,7 +1332,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pipeline.report", description=__doc__.split("\n")[0])
     parser.add_argument("paths", nargs="+", type=Path, help="run dirs, multirun dirs or manifest.json files")
     parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
-    parser.add_argument("--figures", type=Path, default=None, help="default: <out's folder>/img/results")
+    parser.add_argument("--figures", type=Path, default=None,
+                        help="default: <out's folder>/img/<out's name>, so that a report beside docs/results.md "
+                             "(docs/results_<date>.md) leaves results.md's figures as they are")
     parser.add_argument("--command", action="append", default=[], help="a command to list as how the runs were made")
     args = parser.parse_args(argv)
     try:
@@ -1344,7 +1346,7 @@ def main(argv: list[str] | None = None) -> int:
     if not rows:
         print("error: no manifest with metrics (did the runs finish?)", file=sys.stderr)
         return 2
-    figures = args.figures or args.out.parent / "img" / "results"
+    figures = args.figures or args.out.parent / "img" / args.out.stem
     text = render_report(rows, args.out.resolve(), figures.resolve(), args.command)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)

@@ -354,7 +354,16 @@ def test_report_is_generated_from_the_manifest(smoke, tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[7] == f"{100 * manifest['metrics']['accuracy']:.1f}"  # the accuracy is the manifest's
     # one figure per row, its settings tagged in the name
-    assert len(list((tmp_path / "docs" / "img" / "results").glob("prediction_smoke_fcn_pixel_cdrop_ik_path_none_6_*.png"))) == 1
+    figures = tmp_path / "docs" / "img" / "results"
+    assert len(list(figures.glob("prediction_smoke_fcn_pixel_cdrop_ik_path_none_6_*.png"))) == 1
+    # a second report beside it gets its own figures folder, named after it: results.md's stay as they were
+    before = {f.name: f.read_bytes() for f in figures.iterdir()}
+    other = tmp_path / "docs" / "results_other.md"
+    proc = subprocess.run([sys.executable, "-m", "pipeline.report", str(base / "run1"), "--out", str(other)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert {f.name: f.read_bytes() for f in figures.iterdir()} == before
+    assert "img/results_other/" in other.read_text() and (tmp_path / "docs" / "img" / "results_other").is_dir()
     missing = subprocess.run([sys.executable, "-m", "pipeline.report", str(tmp_path / "nothing")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "neither a manifest.json nor a folder" in missing.stderr
