@@ -34,7 +34,12 @@ With `points`, a fourth group says where to look: per quarter, the arm's sphere 
 the surfaces (smallest clearance, or smallest gap without `clearance`; the first of equals), each as its
 centre's pixel ((u + 0.5) / W, (v + 0.5) / H, clamped into the image): 4 x `segments` channels, the last of
 them, for a network that reads its own features at those pixels (components/learn/fcn.py, path_points); a
-per-pixel model reads them as plain numbers."""
+per-pixel model reads them as plain numbers.
+
+Cost: the spheres sit in balls of a few neighbours (one link each); a ball whose bound (its anchor's clearance or
+the nearest return around its anchor's pixel, less its reach) already shows every sphere's value clipped at a
+configuration is left out of that lookup, so the channels are the same values computed with fewer lookups
+(path_channel_values(bounds=False) computes every sphere's, the reference the tests hold them to)."""
 from __future__ import annotations
 
 import numpy as np
@@ -47,22 +52,106 @@ from components.learn.path_params import FOOTPRINT_MODES, PathChannelParams  # n
 # least as wide as its projected radius (conservative: never narrower than the sphere)
 FOOTPRINT_HALF_WIDTHS = (0, 1, 2, 3, 4, 6, 8, 11, 16, 23, 32, 45, 64)
 PATH_CHUNK_CONFIGS = 256  # path configurations a chunk: [256, S] tensors of ~290 spheres, ~300 kB each
+# Bounds that skip lookups (the same values, fewer of them): metres and pixels left to float32 rounding where a
+# bound decides that a ball's spheres all have their value clipped; the balls' largest reach (metres); the pooled
+# depth levels the gap bound reads (the nearest return within at most 23 pixels of a ball's anchor)
+BOUND_SLACK = 1e-4
+BALL_REACH = 0.08
+GAP_BOUND_LEVELS = 10
+# a bound that leaves more than this share of a chunk's spheres to compute costs more than it saves (its own work
+# and the gathers): that lookup then computes every sphere for the rest of the image
+BOUND_KEEP_LIMIT = 0.6
 
 
-def _min_pooled_depth(image):
-    """[L, H, W]: the nearest return within each FOOTPRINT_HALF_WIDTHS square around every pixel (inf: none).
-    A square's minimum is separable (rows, then columns): O(L H W k) rather than O(L H W k^2)."""
+class _SphereBalls:
+    """The robot's spheres in balls, each a few neighbouring spheres of one link around one of them (its anchor), for
+    bounds that skip a ball at a configuration where none of its spheres can change a clipped minimum: anchor [B]
+    (indices into the spheres), reach [B] (the farthest sphere centre from the anchor plus BOUND_SLACK: a rigid
+    distance, one link), radius [B] (the ball's largest sphere), sphere_ball [S]. Farthest-point clusters of at most
+    `target` metres per link: the bounds loosen with the reach, and cost more with the number of balls (0.08 m:
+    31 balls for the Panda's 289 spheres)."""
+
+    def __init__(self, robot, target: float):
+        self.target = target
+        names = np.array(robot.sphere_links)
+        local = torch.cat([points for _, points in robot.groups]).double().cpu()  # [S, 3], one frame per link
+        radii = robot.radii.double().cpu()
+        sphere_ball = np.empty(len(names), dtype=np.int64)
+        anchor, reach, radius = [], [], []
+        for link in dict.fromkeys(names.tolist()):
+            rows = np.flatnonzero(names == link)
+            apart = torch.cdist(local[rows], local[rows])  # [k, k]
+            chosen = [int(apart.amax(dim=1).argmin())]  # the link's most central sphere first
+            while True:  # farthest-point clustering: the next anchor is the sphere farthest from every anchor
+                nearest = apart[:, chosen].amin(dim=1)
+                if float(nearest.max()) <= target:
+                    break
+                chosen.append(int(nearest.argmax()))
+            member = apart[:, chosen].argmin(dim=1).numpy()
+            for b, a in enumerate(chosen):
+                inside = member == b
+                sphere_ball[rows[inside]] = len(anchor)
+                anchor.append(int(rows[a]))
+                reach.append(float(apart[inside, a].max()))
+                radius.append(float(radii[rows[inside]].max()))
+        device, dtype = robot.radii.device, robot.radii.dtype
+        self.anchor = torch.as_tensor(anchor, device=device)
+        self.reach = torch.as_tensor(reach, device=device, dtype=dtype) + BOUND_SLACK
+        self.radius = torch.as_tensor(radius, device=device, dtype=dtype)
+        self.sphere_ball = torch.as_tensor(sphere_ball, device=device)
+
+
+def _sphere_balls(robot) -> _SphereBalls:
+    """The robot's balls, built once per robot (and again if BALL_REACH changed)."""
+    balls = getattr(robot, "_path_sphere_balls", None)
+    if balls is None or balls.target != BALL_REACH:
+        balls = robot._path_sphere_balls = _SphereBalls(robot, BALL_REACH)
+    return balls
+
+
+def _gap_clipped_balls(far_pooled, anchors, balls, rot, origin, camera, clip):
+    """[n, B] bool: balls whose every sphere has gap >= clip at the configuration, hence shell 0 (footprint "none").
+    anchors [n, B, 3] world; far_pooled [levels, H, W] (_min_pooled_depth). A sphere of a ball (anchor a, reach rho,
+    largest radius r) has z <= z_a + rho, and its centre's pixel lies within k of the anchor's, k = floor(f rho
+    (z_a + |x_a|) / (z_a (z_a - rho))) + 1 (the projection's spread, +1 for the floors); so its gap is at least the
+    nearest return within k of the anchor's pixel less z_a + rho + r, and a sphere outside the view or without a
+    return has gap = clip anyway."""
+    n_levels, h, w = far_pooled.shape
+    cam = (anchors - origin) @ rot
+    x, y, z = cam[..., 0], cam[..., 1], cam[..., 2]
+    reach = balls.reach[None]
+    depth_ok = z - reach > 0.05  # the whole ball well in front of the camera
+    zs = torch.where(depth_ok, z, torch.ones_like(z))
+    scale = reach / (zs * (zs - torch.where(depth_ok, reach, torch.zeros_like(reach))))
+    spread = torch.maximum(camera.fx * (zs + x.abs()), camera.fy * (zs + y.abs())) * scale
+    k = torch.floor(spread + 1e-3) + 1
+    widths = torch.as_tensor(FOOTPRINT_HALF_WIDTHS, dtype=k.dtype, device=k.device)
+    level = torch.searchsorted(widths, k.contiguous())
+    usable = depth_ok & (level < n_levels)
+    # the anchor's pixel clamped into the image: the square around it still covers the ball's pixels inside it
+    u = torch.floor(x / zs * camera.fx + camera.cx).clamp(-1, w).long().clamp(0, w - 1)
+    v = torch.floor(y / zs * camera.fy + camera.cy).clamp(-1, h).long().clamp(0, h - 1)
+    nearest = far_pooled.reshape(-1)[(level.clamp_max(n_levels - 1) * h + v) * w + u]
+    return usable & (nearest - z - reach - balls.radius[None] >= clip + BOUND_SLACK)
+
+
+def _min_pooled_depth(image, levels: int = len(FOOTPRINT_HALF_WIDTHS)):
+    """[levels, H, W]: the nearest return within each of the first `levels` FOOTPRINT_HALF_WIDTHS squares around
+    every pixel (inf: none). A square's minimum is separable (rows, then columns), and each level is the previous
+    one pooled over the difference of their half-widths (a minimum of minima: the same values), so
+    O(H W max width) in all rather than O(H W sum of widths)."""
     import torch.nn.functional as F
 
     far = torch.where(image > 0, image, torch.full_like(image, float("inf")))[None, None]
-    levels = []
-    for k in FOOTPRINT_HALF_WIDTHS:
-        if k == 0:
-            levels.append(far[0, 0])
-            continue
-        rows = -F.max_pool2d(-far, (1, 2 * k + 1), stride=1, padding=(0, k))
-        levels.append(-F.max_pool2d(-rows, (2 * k + 1, 1), stride=1, padding=(k, 0))[0, 0])
-    return torch.stack(levels)
+    out, previous, pooled = [], 0, far
+    for k in FOOTPRINT_HALF_WIDTHS[:levels]:
+        step = k - previous
+        if step:
+            rows = -F.max_pool2d(-pooled, (1, 2 * step + 1), stride=1, padding=(0, step))
+            pooled = -F.max_pool2d(-rows, (2 * step + 1, 1), stride=1, padding=(step, 0))
+        out.append(pooled[0, 0])
+        previous = k
+    return torch.stack(out)
 
 
 def _nearest_surface_over_footprint(pooled, u, v, z, radius, inside, camera):
@@ -119,11 +208,12 @@ def place_path_values(out: np.ndarray, uv, values: np.ndarray) -> None:
 
 
 def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
-                        params: PathChannelParams | None = None) -> np.ndarray:
+                        params: PathChannelParams | None = None, bounds: bool = True) -> np.ndarray:
     """[m, params.n_channels] float32: each proposal's path channels (see the module doc; 0 for a goal without
     IK solution). depth [H, W] metres (0 = no return); camera: its intrinsics and world_from_camera; robot: a
     components.planning.depth.DepthRobot (spheres and model); q_start [J]; uv [m, 2] int (column, row) inside
-    the image; q [m, J] rad; ok [m] bool."""
+    the image; q [m, J] rad; ok [m] bool. bounds=False: every sphere's values are computed (the same values:
+    the reference that the bounds' skipping is tested against)."""
     params = params or PathChannelParams()
     depth = np.asarray(depth, dtype=np.float32)
     if params.hole_window:
@@ -180,8 +270,8 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             lows, highs = [], []
             for lo in range(0, n, chunk):
                 kept[lo] = chunk_centers(lo)
-                lows.append(kept[lo].reshape(-1, 3).amin(0))
-                highs.append(kept[lo].reshape(-1, 3).amax(0))
+                lows.append(kept[lo].amin(dim=1).amin(dim=0))  # the same minimum, in a faster order
+                highs.append(kept[lo].amax(dim=1).amax(dim=0))
             margin = float(radius.max()) + params.clip + params.clearance_voxel
             crop = ((torch.stack(lows).amin(0) - margin).cpu().numpy(), (torch.stack(highs).amax(0) + margin).cpu().numpy())
             occupancy = DepthOccupancy(depth, camera, DepthSnapParams(voxel=params.clearance_voxel,
@@ -190,10 +280,43 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             clearance_min = np.empty((n, params.segments), dtype=np.float32)
         if params.points:
             point_xy = np.empty((n, params.segments, 2, 2), dtype=np.float32)  # [n, quarter, arm | hand, (u', v')]
+        # A ball whose bound shows every sphere's gap (or clearance) clipped at a configuration adds nothing to the
+        # clipped minima, nor to the shell share: its spheres are left out of those lookups (the same values; on
+        # tabletop_mugs 26% of the gaps and 37% of the clearances are computed; on varied_tabletop's clutter 67% and
+        # 79%, where the bounds cost more than they save: see BOUND_KEEP_LIMIT). The fourth group reads every
+        # sphere's value (its argmin), so it computes them all.
+        skip = bounds and not params.points
+        gap_bound = skip and params.footprint == "none"
+        clear_bound = skip and occupancy is not None
+        if skip:
+            balls = _sphere_balls(robot)
+            if gap_bound:
+                far_pooled = _min_pooled_depth(image, GAP_BOUND_LEVELS)
+        flat_radius_all = radius.expand(chunk * params.samples, radius.shape[1]).reshape(-1) if skip else None
         for lo in range(0, n, chunk):
             centers = kept.pop(lo) if lo in kept else chunk_centers(lo)  # [c K, S, 3]
             c = centers.shape[0] // params.samples
-            cam = (centers - origin) @ rot  # camera frame: R^T (p - t), row vectors
+            n_points = centers.shape[0] * centers.shape[1]
+            flat_centers = centers.reshape(-1, 3)
+            flat_radius = radius.expand(centers.shape[:2]).reshape(-1) if flat_radius_all is None else \
+                flat_radius_all[:n_points]
+            gap_rows = clear_rows = None  # the flat points whose values are computed (None: all)
+            if gap_bound or clear_bound:
+                anchors = centers[:, balls.anchor]  # [c K, B, 3]
+            if gap_bound:
+                clipped = _gap_clipped_balls(far_pooled, anchors, balls, rot, origin, camera, params.clip)
+                gap_rows = torch.nonzero(~clipped.index_select(1, balls.sphere_ball).reshape(-1)).squeeze(1)
+                if gap_rows.numel() > BOUND_KEEP_LIMIT * n_points:
+                    gap_rows, gap_bound = None, False
+            if clear_bound:
+                bound = occupancy.clearance_bound(anchors, balls.reach[None].expand(anchors.shape[:2]))
+                clipped = bound - balls.radius[None] >= params.clip + BOUND_SLACK
+                clear_rows = torch.nonzero(~clipped.index_select(1, balls.sphere_ball).reshape(-1)).squeeze(1)
+                if clear_rows.numel() > BOUND_KEEP_LIMIT * n_points:
+                    clear_rows, clear_bound = None, False
+            points_at = (lambda rows, values: values if rows is None else values.index_select(0, rows))  # noqa: E731
+            r = points_at(gap_rows, flat_radius)
+            cam = (points_at(gap_rows, flat_centers) - origin) @ rot  # camera frame: R^T (p - t), row vectors
             z = cam[..., 2]
             front = z > 1e-3
             zs = torch.where(front, z, torch.ones_like(z))
@@ -203,19 +326,27 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             surface = torch.where(inside, flat_image[v.clamp(0, h - 1) * w + u.clamp(0, w - 1)], torch.zeros_like(z))
             seen = surface > 0  # inside the view, with a return
             if params.footprint != "none":
-                near, near_seen = _nearest_surface_over_footprint(pooled, u, v, z, radius, inside, camera)
-                nearest, nearest_seen = torch.where(wide, near, surface), torch.where(wide, near_seen, seen)
+                near, near_seen = _nearest_surface_over_footprint(pooled, u, v, z, r, inside, camera)
+                wide_at = points_at(gap_rows, wide.expand(centers.shape[:2]).reshape(-1))
+                nearest, nearest_seen = torch.where(wide_at, near, surface), torch.where(wide_at, near_seen, seen)
             else:
                 nearest, nearest_seen = surface, seen
-            gap = torch.where(nearest_seen, nearest - z - radius, torch.full_like(z, params.clip))
-            shell = seen & (z + radius >= surface) & (z - radius <= surface + params.shell_depth)
-            gap = gap.reshape(c, params.segments, per * gap.shape[-1])
-            shell = shell.reshape(c, params.segments, per, shell.shape[-1])
+            gap = torch.where(nearest_seen, nearest - z - r, torch.full_like(z, params.clip))
+            shell = seen & (z + r >= surface) & (z - r <= surface + params.shell_depth)
+            if gap_rows is not None:  # the balls left out: gap clipped, no sphere in a shell
+                gap = torch.full((n_points,), params.clip, dtype=dtype, device=gap.device).index_put_((gap_rows,), gap)
+                shell = torch.zeros(n_points, dtype=torch.bool, device=shell.device).index_put_((gap_rows,), shell)
+            gap = gap.reshape(c, params.segments, -1)
+            shell = shell.reshape(c, params.segments, per, -1)
             gap_min[lo:lo + c] = clipped_min(gap)
             shell_share[lo:lo + c] = shell.to(dtype).mean(dim=3).amax(dim=2).cpu().numpy()  # the worst sample's share
             clear = None
             if occupancy is not None:
-                clear = (occupancy.clearance(centers) - radius).reshape(c, params.segments, -1)
+                clear = occupancy.clearance(points_at(clear_rows, flat_centers)) - points_at(clear_rows, flat_radius)
+                if clear_rows is not None:
+                    clear = torch.full((n_points,), params.clip, dtype=dtype, device=clear.device).index_put_(
+                        (clear_rows,), clear)
+                clear = clear.reshape(c, params.segments, -1)
                 clearance_min[lo:lo + c] = clipped_min(clear)
             if params.points:  # the arm's and the hand's sphere nearest the surfaces, per quarter: their pixels
                 near = clear if clear is not None else gap  # [c, segments, per S]

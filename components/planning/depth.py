@@ -99,6 +99,22 @@ class DepthOccupancy:
         box = torch.maximum(torch.maximum(self._lo - points, points - self._hi), zero).norm(dim=-1)
         return torch.maximum(grid, box)
 
+    def clearance_bound(self, points: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
+        """points [..., 3], reach [...] (metres) -> [...]: a lower bound of clearance(x) for every x within reach of
+        the point, so that a caller can skip the points of a ball whose bound already decides. With d the exact
+        distance to the occupied centres (1-Lipschitz, d >= clearance everywhere) and n(x) the node clearance(x)
+        reads: clearance(x) >= D[n(x)] - |x - n(x)| >= d(x) - 2 h (h = voxel sqrt(3) / 2) where n(x) is not clamped,
+        so >= clearance(p) - reach - 2 h where the whole ball lies inside the grid; and clearance(x) >= box(x) >=
+        box(p) - reach everywhere (the distance to the occupied box is 1-Lipschitz). Exact arithmetic: the caller
+        leaves a margin for float rounding."""
+        voxel = self.params.voxel
+        far = self.origin + self._max_index.to(points.dtype) * voxel
+        inside = ((points - self.origin).amin(-1) >= reach) & ((far - points).amin(-1) >= reach)
+        zero = torch.zeros((), device=points.device, dtype=points.dtype)
+        box = torch.maximum(torch.maximum(self._lo - points, points - self._hi), zero).norm(dim=-1)
+        near = self.clearance(points) - 2 * voxel * float(np.sqrt(3) / 2)
+        return torch.where(inside, torch.maximum(near, box), box) - reach
+
     def spheres_collide(self, centers: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
         """centers [..., S, 3], radii [S] -> [...] bool: any sphere touches an occupied voxel."""
         reach = radii + self.params.voxel * np.sqrt(3) / 2
@@ -117,6 +133,7 @@ class DepthRobot:
         groups = model.attachment_points({link: s.centers for link, s in spheres.items()})
         self.groups = [(joint, points) for joint, points, _ in groups]
         names = [n for _, _, ns in groups for n in ns]
+        self.sphere_links = names  # [S] each sphere's link (a link's spheres are consecutive: one group each)
         radius = {link: list(s.radii) for link, s in spheres.items()}
         taken = {link: 0 for link in spheres}
         radii = []

@@ -76,19 +76,22 @@ def test_the_footprint_gap_sees_a_thin_object_beside_the_spheres_centres(robot):
 
 
 def test_min_pooled_depth_is_the_nearest_return_over_each_square():
-    """The separable pooling equals the brute-force minimum over each pixel's square, with no return as inf."""
+    """The separable, level-by-level pooling equals the brute-force minimum over each pixel's square at every
+    level, with no return as inf; `levels` keeps the first ones."""
     from components.learn.path_channels import FOOTPRINT_HALF_WIDTHS, _min_pooled_depth
 
     rng = np.random.default_rng(3)
-    depth = rng.uniform(0.5, 2.0, (13, 17)).astype(np.float32)
-    depth[rng.random(depth.shape) < 0.3] = 0.0  # no return
+    depth = rng.uniform(0.5, 2.0, (37, 150)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.97] = 0.0  # mostly no return, so that wide squares still differ
     pooled = _min_pooled_depth(torch.as_tensor(depth)).numpy()
+    assert pooled.shape == (len(FOOTPRINT_HALF_WIDTHS), 37, 150)
     far = np.where(depth > 0, depth, np.inf)
-    for level, k in enumerate(FOOTPRINT_HALF_WIDTHS[:5]):
-        for r in range(depth.shape[0]):
-            for c in range(depth.shape[1]):
+    for level, k in enumerate(FOOTPRINT_HALF_WIDTHS):
+        for r in range(0, depth.shape[0], 3):
+            for c in range(0, depth.shape[1], 7):
                 expected = far[max(r - k, 0): r + k + 1, max(c - k, 0): c + k + 1].min()
                 assert pooled[level, r, c] == expected, (k, r, c)
+    np.testing.assert_array_equal(_min_pooled_depth(torch.as_tensor(depth), 4).numpy(), pooled[:4])
 
 
 def test_an_unknown_footprint_mode_is_refused():
@@ -173,3 +176,63 @@ def test_path_points_say_where_the_hand_meets_a_surface(robot):
     assert not out[:, 20, 10].any()  # the unsolved goal holds nothing
     with pytest.raises(ValueError, match="points"):
         PathChannelParams(points=1)
+
+
+def _table_and_disc_depth(camera, hand_mid):
+    """A horizontal plane 0.25 m below the hand's mid-path (a table) and a disc through the mid-path."""
+    rays = camera.pixel_rays().reshape(-1, 3)  # camera frame, z = 1: the ray's parameter is the depth
+    world_rays = rays @ camera.world_from_camera[:3, :3].T
+    eye = camera.world_from_camera[:3, 3]
+    down = world_rays[:, 2] < -1e-6
+    depth = np.zeros(len(rays))
+    depth[down] = (hand_mid[2] - 0.25 - eye[2]) / world_rays[down, 2]
+    depth = depth.reshape(camera.height, camera.width).astype(np.float32)
+    disc = wall_depth(camera, hand_mid, radius=0.04)
+    return np.where((disc > 0) & ((depth == 0) | (disc < depth)), disc, depth)
+
+
+@pytest.mark.parametrize("params", [PathChannelParams(samples=32, clearance=True), PathChannelParams(samples=8),
+                                    PathChannelParams(samples=16, clearance=True, footprint="arm")],
+                         ids=["default", "no-clearance", "footprint"])
+def test_the_bounds_skip_lookups_but_leave_every_value(robot, params):
+    """path_channel_values leaves out the spheres of a ball whose bound shows their values clipped; the channels
+    are those of every sphere computed (bounds=False), bit for bit, on goals near and far from a table and a disc.
+    The bounds do leave balls out here, and not all of them."""
+    from components.learn.path_channels import GAP_BOUND_LEVELS, _gap_clipped_balls, _min_pooled_depth, _sphere_balls
+    from components.learn.path_channels import path_channel_values
+
+    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
+    depth = _table_and_disc_depth(camera, hand_mid)
+    rng = np.random.default_rng(5)
+    model = robot.model
+    q = np.clip(q_start + rng.uniform(-1.2, 1.2, (40, 7)), model.lower.numpy(), model.upper.numpy()).astype(np.float32)
+    q[0] = q_goal
+    uv = np.stack([rng.integers(0, 64, 40), rng.integers(0, 48, 40)], axis=1)
+    ok = rng.random(40) < 0.9
+    args = (depth, camera, robot, q_start, uv, q, ok, params)
+    fast, every = path_channel_values(*args), path_channel_values(*args, bounds=False)
+    assert fast.dtype == every.dtype == np.float32 and (np.abs(every) < 1).any()
+    np.testing.assert_array_equal(fast, every)
+    balls = _sphere_balls(robot)
+    assert len(balls.anchor) < len(robot.radii) and balls.sphere_ball.max() == len(balls.anchor) - 1
+    centers = model.points_on_links(torch.as_tensor(q[ok]), robot.groups)  # the goals' spheres
+    world = torch.as_tensor(camera.world_from_camera, dtype=torch.float32)
+    clipped = _gap_clipped_balls(_min_pooled_depth(torch.as_tensor(depth), GAP_BOUND_LEVELS), centers[:, balls.anchor],
+                                 balls, world[:3, :3], world[:3, 3], camera, 0.2)
+    assert 0 < clipped.float().mean() < 1
+
+
+def test_the_balls_hold_their_spheres(robot):
+    """Each ball's reach covers its spheres' centres from its anchor (in the link's frame), its radius the largest
+    of them; no ball spans two links."""
+    from components.learn.path_channels import BALL_REACH, _sphere_balls
+
+    balls = _sphere_balls(robot)
+    local = torch.cat([points for _, points in robot.groups]).double()
+    links = np.array(robot.sphere_links)
+    for b, anchor in enumerate(balls.anchor.tolist()):
+        members = (balls.sphere_ball == b).numpy()
+        assert members[anchor] and len(set(links[members])) == 1
+        apart = (local[members] - local[anchor]).norm(dim=1)
+        assert apart.max() <= balls.reach[b] <= BALL_REACH + 1e-3
+        assert float(balls.radius[b]) == pytest.approx(float(robot.radii[members].max()))
