@@ -1187,11 +1187,11 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
             ax.set_xlabel("training scenes")
             ax.set_ylabel("test accuracy %")
             ax.set_title(base)
-            ax.legend(fontsize=7)
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # beside the axes: no line hidden
         figures_dir.mkdir(parents=True, exist_ok=True)
         path = figures_dir / "learning_curve.png"
         fig.tight_layout()
-        fig.savefig(path)
+        fig.savefig(path, bbox_inches="tight")
         plt.close(fig)
         rel = path.relative_to(out.parent) if path.is_relative_to(out.parent) else path
         lines += ["", f"![learning curve]({rel})"]
