@@ -292,14 +292,14 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             balls = _sphere_balls(robot)
             if gap_bound:
                 far_pooled = _min_pooled_depth(image, GAP_BOUND_LEVELS)
-        flat_radius_all = radius.expand(chunk * params.samples, radius.shape[1]).reshape(-1) if skip else None
+        flat_radius_all = radius.expand(chunk * params.samples, radius.shape[1]).reshape(-1)  # a chunk's points' radii
+        points_at = (lambda rows, values: values if rows is None else values.index_select(0, rows))  # noqa: E731
         for lo in range(0, n, chunk):
             centers = kept.pop(lo) if lo in kept else chunk_centers(lo)  # [c K, S, 3]
             c = centers.shape[0] // params.samples
             n_points = centers.shape[0] * centers.shape[1]
             flat_centers = centers.reshape(-1, 3)
-            flat_radius = radius.expand(centers.shape[:2]).reshape(-1) if flat_radius_all is None else \
-                flat_radius_all[:n_points]
+            flat_radius = flat_radius_all[:n_points]
             gap_rows = clear_rows = None  # the flat points whose values are computed (None: all)
             if gap_bound or clear_bound:
                 anchors = centers[:, balls.anchor]  # [c K, B, 3]
@@ -314,7 +314,6 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
                 clear_rows = torch.nonzero(~clipped.index_select(1, balls.sphere_ball).reshape(-1)).squeeze(1)
                 if clear_rows.numel() > BOUND_KEEP_LIMIT * n_points:
                     clear_rows, clear_bound = None, False
-            points_at = (lambda rows, values: values if rows is None else values.index_select(0, rows))  # noqa: E731
             r = points_at(gap_rows, flat_radius)
             cam = (points_at(gap_rows, flat_centers) - origin) @ rot  # camera frame: R^T (p - t), row vectors
             z = cam[..., 2]

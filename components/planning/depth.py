@@ -95,9 +95,12 @@ class DepthOccupancy:
         index = torch.minimum(index.clamp_min(0), self._max_index)
         node = self.origin + index.to(points.dtype) * voxel
         grid = self.distance[(index * self._strides).sum(-1)] - (points - node).norm(dim=-1)
+        return torch.maximum(grid, self._box_distance(points))
+
+    def _box_distance(self, points: torch.Tensor) -> torch.Tensor:
+        """[..., 3] -> [...]: the distance to the occupied voxel centres' box (0 inside it)."""
         zero = torch.zeros((), device=points.device, dtype=points.dtype)
-        box = torch.maximum(torch.maximum(self._lo - points, points - self._hi), zero).norm(dim=-1)
-        return torch.maximum(grid, box)
+        return torch.maximum(torch.maximum(self._lo - points, points - self._hi), zero).norm(dim=-1)
 
     def clearance_bound(self, points: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
         """points [..., 3], reach [...] (metres) -> [...]: a lower bound of clearance(x) for every x within reach of
@@ -110,8 +113,7 @@ class DepthOccupancy:
         voxel = self.params.voxel
         far = self.origin + self._max_index.to(points.dtype) * voxel
         inside = ((points - self.origin).amin(-1) >= reach) & ((far - points).amin(-1) >= reach)
-        zero = torch.zeros((), device=points.device, dtype=points.dtype)
-        box = torch.maximum(torch.maximum(self._lo - points, points - self._hi), zero).norm(dim=-1)
+        box = self._box_distance(points)
         near = self.clearance(points) - 2 * voxel * float(np.sqrt(3) / 2)
         return torch.where(inside, torch.maximum(near, box), box) - reach
 
