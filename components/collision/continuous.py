@@ -16,9 +16,12 @@ Clearance. With lower bounds c0, c1 of the distance between a link and the envir
 two links of a pair) at the segment's ends, the distance at any point of the segment is at least
 max(c0 - t delta, c1 - (1 - t) delta) >= (c0 + c1 - delta) / 2, so the segment is free when
 c0 + c1 > delta + 2 margin. For a pair, delta is the distal link's motion relative to the proximal one:
-the same sum over the joints between the two links only. Lower bounds,
-cheapest first: the link's bounding sphere against the distance field, the pair's bounding spheres and
-joint-space tables (FastCollisionChecker); the link's own spheres; then the exact hull distances (FCL).
+the same sums over the joints between the two links only, and the chord in the proximal link's frame.
+Lower bounds, cheapest first: the link's bounding sphere against the distance field, the pair's bounding
+spheres and joint-space tables (FastCollisionChecker); the link's own spheres; then the exact hull
+distances (FCL), first at a few anchor waypoints per path and item, carried to the item's other waypoints
+by d(w) >= d(a) - max_v |T_w v - T_a v| (the distance between two sets changes by at most the largest
+displacement of a point; over a convex hull that is at a vertex), then at the ends still unproven.
 A segment not proven is bisected, its halves tested with half the motion; after `sphere_depth` levels
 the exact distances take over, up to `max_depth` levels. A configuration found touching on the way
 marks the path in collision between two waypoints; a segment still unproven at `max_depth` marks it
@@ -45,6 +48,7 @@ PROVEN, BETWEEN_WAYPOINTS, UNPROVEN = 1, 2, 3  # the plan_check artifact's `cont
 class ContinuousParams:
     sphere_depth: int = 0  # bisection levels that use the sphere bounds only (then exact distances)
     max_depth: int = 8  # bisection levels in all: 2^8 sub-segments of a waypoint step before "unproven"
+    transfer_rounds: int = 4  # anchor rounds: exact distances at a few waypoints carried to the others by the chord
 
 
 @dataclass
@@ -104,20 +108,26 @@ class SegmentCertifier:
         # the joints between them, with the distal link's reach from each (R rows, restricted).
         attach = np.asarray(self.model._link_attach)
         pair_bounds = np.zeros((len(pairs), bounds.shape[1]))
+        proximal, distal = np.zeros(len(pairs), np.int64), np.zeros(len(pairs), np.int64)
         for p, (a, b) in enumerate(pairs):
             if attach[a] > attach[b]:
                 a, b = b, a
+            proximal[p], distal[p] = a, b
             moving = np.arange(bounds.shape[1])
             moving = (moving > attach[a]) & (moving <= attach[b])
             pair_bounds[p, moving] = bounds[b, moving]
         self.R_pair = pair_bounds  # [P, dof]
-        # Hull vertices per link (padded with the first), for the chord: the largest displacement of any
-        # hull point between two configurations is at a vertex (|T1 v - T0 v| is convex in v).
-        hulls = [np.asarray(g.hull.vertices, np.float64) for g in self.exact.geometry]
-        v_max = max(len(h) for h in hulls)
-        padded = np.stack([np.concatenate([h, np.repeat(h[:1], v_max - len(h), axis=0)]) for h in hulls])
-        self._hull = torch.as_tensor(padded, device=self.model.device, dtype=self.model.dtype)  # [L, V, 3]
+        self._proximal, self._distal = proximal, distal  # [P] link indices: the pair's frame and its mover
+        # Hull vertices per link, for the chord: the largest displacement of any hull point between two
+        # configurations is at a vertex (|T1 v - T0 v| is convex in v).
+        # Per link [10, V_l] float64: x^2, y^2, z^2, 2xy, 2xz, 2yz, 2x, 2y, 2z, 1 of each hull vertex.
+        self._hull_monomials = []
+        for g in self.exact.geometry:
+            x, y, z = np.asarray(g.hull.vertices, np.float64).T
+            rows = [x * x, y * y, z * z, 2 * x * y, 2 * x * z, 2 * y * z, 2 * x, 2 * y, 2 * z, np.ones_like(x)]
+            self._hull_monomials.append(torch.as_tensor(np.stack(rows), device=self.model.device))
         self._reach = bounds.max(axis=1)  # [L] the largest R[l, j]
+        self._pair_reach = pair_bounds.max(axis=1) if len(pairs) else np.zeros(0)  # [P] the largest R_pair[p, j]
         self.has_env = bool(self.exact.env_objects)
 
     # ---- lower bounds of clearance at configurations ----------------------------------------------------
@@ -145,14 +155,37 @@ class SegmentCertifier:
             pair = torch.zeros((n, 0), dtype=q.dtype, device=q.device)
         return env, pair
 
-    def _sphere_env_bounds(self, q: torch.Tensor, links: torch.Tensor) -> torch.Tensor:
-        """Link spheres against the distance field: q [n, dof], links [n] -> [n] lower bounds."""
+    def _sphere_env_bounds(self, r: torch.Tensor, t: torch.Tensor, links: torch.Tensor) -> torch.Tensor:
+        """Link spheres against the distance field: the links' world poses r [n, 3, 3], t [n, 3], links [n]
+        -> [n] lower bounds."""
         fast = self.fast
-        rot, trans = self.model.link_frames(q)  # [n, L, 3, 3], [n, L, 3]
-        rows = torch.arange(q.shape[0], device=q.device)
-        r, t = rot[rows, links], trans[rows, links]
         world = (r @ fast._centers[links].transpose(1, 2)).transpose(1, 2) + t[:, None]  # [n, S, 3]
         return (fast.field.lower_bound(world) - fast._radii[links]).amin(dim=1)
+
+    def _item_poses(self, rot: torch.Tensor, trans: torch.Tensor, rows: np.ndarray, kind: np.ndarray,
+                    entity: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """The pose each item's motion is measured in, from link frames rot [W, L, 3, 3], trans [W, L, 3]
+        at the items' configurations rows [n]: a link against the environment, its world pose; a self pair,
+        its distal link's pose in its proximal link's frame (the pair's distance depends on that alone).
+        -> [n, 3, 3], [n, 3]."""
+        dev = rot.device
+        rows = torch.as_tensor(rows, device=dev)
+        moving = self._moving_link(kind, entity)
+        r, t = rot[rows, moving], trans[rows, moving]
+        p = np.nonzero(kind == 1)[0]
+        if p.size:
+            pt = torch.as_tensor(p, device=dev)
+            frame = torch.as_tensor(self._proximal[entity[p]], device=dev)
+            r_a, t_a = rot[rows[pt], frame], trans[rows[pt], frame]
+            r[pt], t[pt] = r_a.transpose(1, 2) @ r[pt], ((t[pt] - t_a)[:, None] @ r_a)[:, 0]  # R_a^T R_b, R_a^T (t_b - t_a)
+        return r, t
+
+    def _moving_link(self, kind: np.ndarray, entity: np.ndarray) -> torch.Tensor:
+        """[n] the link whose hull moves in each item's pose: the link itself, or a pair's distal link."""
+        moving = entity.copy()
+        p = kind == 1
+        moving[p] = self._distal[entity[p]]
+        return torch.as_tensor(moving, device=self.model.device)
 
     def _exact_bound(self, q: np.ndarray, kind: np.ndarray, entity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """FCL distances: q [n, dof] numpy, kind [n] (0 link vs environment, 1 self pair), entity [n]
@@ -211,35 +244,31 @@ class SegmentCertifier:
                                                          lo[:, None] - exact.env_hi[None])), axis=2)  # [n, E]
         return gaps, np.argsort(gaps, axis=1) if n_env else np.zeros((n, 0), dtype=np.int64)
 
-    def _motion(self, lo_q: np.ndarray, hi_q: np.ndarray, R: np.ndarray, kind: np.ndarray,
-                entity: np.ndarray) -> np.ndarray:
+    def _motion(self, lo_q: np.ndarray, hi_q: np.ndarray, R: np.ndarray, kind: np.ndarray, entity: np.ndarray,
+                poses0: tuple[torch.Tensor, torch.Tensor], poses1: tuple[torch.Tensor, torch.Tensor]) -> np.ndarray:
         """How far the items' links (or a pair's distal link relative to its proximal one) move along
-        sub-segments lo_q -> hi_q [n, dof]: the linear bound sum_j |dq_j| R[l, j]; for a link against the
-        environment also the chord bound (the largest hull-vertex displacement between the two ends, plus
-        twice the curve's distance from its chord, |p''| / 8 with |p''| <= 2 (sum_j |dq_j|)^2 max_j R[l, j]),
-        whichever is smaller."""
+        sub-segments lo_q -> hi_q [n, dof]: the linear bound sum_j |dq_j| R[l, j], or the chord bound
+        (the largest hull-vertex displacement between the two ends' item poses, poses0 and poses1, plus
+        twice the curve's distance from its chord, |p''| / 8 with |p''| <= 2 (sum_j |dq_j|)^2 max_j R[l, j],
+        over the joints that move the item), whichever is smaller."""
         step = np.abs(hi_q - lo_q)
         out = np.empty(len(kind))
         e, p = kind == 0, kind == 1
         out[e] = (step[e] * R[entity[e]]).sum(axis=1)
         out[p] = (step[p] * self.R_pair[entity[p]]).sum(axis=1)
-        if e.any():
-            idx = np.nonzero(e)[0]
-            dev, dt = self.model.device, self.model.dtype
-            with torch.no_grad():
-                links = torch.as_tensor(entity[idx], device=dev)
-                rows = torch.arange(idx.size, device=dev)
-                ends = []
-                for q in (lo_q[idx], hi_q[idx]):
-                    rot, trans = self.model.link_frames(torch.as_tensor(q, device=dev, dtype=dt))
-                    ends.append((self._hull[links] @ rot[rows, links].transpose(1, 2)) + trans[rows, links][:, None])
-                chord = (ends[1] - ends[0]).norm(dim=-1).amax(dim=1).cpu().double().numpy()
-            curve = step[idx].sum(axis=1) ** 2 * self._reach[entity[idx]] / 4  # 2 x |p''|max / 8
-            out[idx] = np.minimum(out[idx], chord + curve + 1e-6)  # 1e-6: float32 FK
+        if len(kind):
+            chord = self._chord(kind, entity, poses0, poses1)
+            curve = np.empty(len(kind))
+            curve[e] = step[e].sum(axis=1) ** 2 * self._reach[entity[e]] / 4  # 2 x |p''|max / 8
+            if p.any():
+                moved = self.R_pair[entity[p]] > 0  # the joints between the pair's links
+                curve[p] = (step[p] * moved).sum(axis=1) ** 2 * self._pair_reach[entity[p]] / 4
+            out = np.minimum(out, chord + curve)
         return out
 
-    def _sphere_level(self, q: np.ndarray, kind: np.ndarray, entity: np.ndarray) -> np.ndarray:
-        """The best bound without FCL at configurations q [n, dof], one item each."""
+    def _sphere_level(self, q: np.ndarray, kind: np.ndarray, entity: np.ndarray,
+                      poses: tuple[torch.Tensor, torch.Tensor]) -> np.ndarray:
+        """The best bound without FCL at configurations q [n, dof], one item each (poses: _item_poses there)."""
         dev, dt = self.model.device, self.model.dtype
         out = np.full(len(q), -np.inf)
         with torch.no_grad():
@@ -252,19 +281,95 @@ class SegmentCertifier:
                 out[p] = pair[rows[p], entity[p]].cpu().double().numpy()
             if self.has_env and e.any():
                 idx = np.nonzero(e)[0]
-                spheres = self._sphere_env_bounds(qt[idx], torch.as_tensor(entity[idx], device=dev))
+                it = torch.as_tensor(idx, device=dev)
+                spheres = self._sphere_env_bounds(poses[0][it], poses[1][it], torch.as_tensor(entity[idx], device=dev))
                 out[idx] = np.maximum(out[idx], spheres.cpu().double().numpy())
         return out
 
-    def _exact_ends(self, lo_q, hi_q, kind, entity, lb0, lb1, result, owner, seg_end, mark):
-        """Exact distances at both ends of every item (once, when the exact level starts)."""
-        both = np.concatenate([lo_q, hi_q])
-        values, touching = self._exact_bound(both, np.concatenate([kind, kind]), np.concatenate([entity, entity]))
-        result.n_exact_distances += len(both)
+    def _chord(self, kind: np.ndarray, entity: np.ndarray, a: tuple[torch.Tensor, torch.Tensor],
+               b: tuple[torch.Tensor, torch.Tensor]) -> np.ndarray:
+        """[n] the largest displacement of the items' moving hulls between item poses a and b (at a vertex:
+        |T_b v - T_a v| is convex in v), plus float32 FK's error. |dR v + dt|^2 is a quadratic form in v:
+        its 10 coefficients per item against each link's vertex monomials, one float64 GEMM per link."""
+        moving = self._moving_link(kind, entity).cpu().numpy()
+        out = np.empty(len(kind))
+        with torch.no_grad():
+            dr = (b[0] - a[0]).double()  # [n, 3, 3]
+            dt_ = (b[1] - a[1]).double()  # [n, 3]
+            m = dr.transpose(1, 2) @ dr  # dR^T dR
+            c = (dt_[:, None] @ dr)[:, 0]  # dR^T dt
+            coef = torch.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], m[:, 0, 1], m[:, 0, 2], m[:, 1, 2],
+                                c[:, 0], c[:, 1], c[:, 2], (dt_ * dt_).sum(dim=1)], dim=1)  # [n, 10]
+            for link in np.unique(moving):
+                rows = np.nonzero(moving == link)[0]
+                square = coef[torch.as_tensor(rows, device=coef.device)] @ self._hull_monomials[link]  # [k, V_l]
+                out[rows] = square.amax(dim=1).clamp_min(0.0).sqrt().cpu().numpy()
+        return out + 1e-6
+
+    def _transfer_ends(self, todo, ends, kind, entity, owner, seg_end, lb0, lb1, motion, poses, frames, q_all,
+                       result, mark, code) -> tuple[np.ndarray, np.ndarray]:
+        """Exact distances at a few anchor waypoints per (path, kind, entity), carried to the group's other
+        segment ends by d(w) >= d(a) - chord(a, w) (the set distance changes by at most the largest
+        displacement of a hull point between the two configurations): items todo [k] with end waypoints
+        ends [n, 2]; lb0, lb1 raised in place. One anchor per group and round, the median waypoint of the
+        group's ends still not exact. -> (the items of todo still unproven, [n, 2] ends now exact)."""
+        exact_end = np.zeros(ends.shape, dtype=bool)
+        n_ent = max(len(self.exact.links), len(self.pair_a)) + 1
+        for _ in range(self.params.transfer_rounds):
+            if not todo.size:
+                break
+            # the ends still not exact, grouped by (path, kind, entity), ordered by waypoint
+            item = np.repeat(todo, 2)
+            side = np.tile([0, 1], todo.size)
+            open_end = ~exact_end[item, side]
+            item, side = item[open_end], side[open_end]
+            if not item.size:
+                break  # every end exact already: the bisection's turn
+            group = (owner[item] * 2 + kind[item]) * n_ent + entity[item]
+            w = ends[item, side]
+            order = np.lexsort((w, group))
+            g_unique, first, count = np.unique(group[order], return_index=True, return_counts=True)
+            pick = order[first + count // 2]  # the median open end of each group
+            a_item, a_w = item[pick], w[pick]
+            values, touching = self._exact_bound(q_all[a_w], kind[a_item], entity[a_item])
+            result.n_exact_distances += len(a_w)
+            # every todo item of an anchored group: its ends' bounds from the anchor
+            t_group = (owner[todo] * 2 + kind[todo]) * n_ent + entity[todo]
+            slot = np.searchsorted(g_unique, t_group)
+            slot = np.minimum(slot, len(g_unique) - 1)
+            hit = g_unique[slot] == t_group
+            rows, a = todo[hit], slot[hit]
+            anchor = self._item_poses(frames[0], frames[1], a_w[a], kind[rows], entity[rows])
+            rt = torch.as_tensor(rows, device=self.model.device)
+            for s_, lb in ((0, lb0), (1, lb1)):
+                at_anchor = ends[rows, s_] == a_w[a]
+                chord = self._chord(kind[rows], entity[rows], anchor, (poses[s_][0][rt], poses[s_][1][rt]))
+                chord[at_anchor] = 0.0
+                lb[rows] = np.maximum(lb[rows], np.where(touching[a], -1.0, values[a] - chord))
+                exact_end[rows[at_anchor], s_] = True
+                touched = at_anchor & touching[a]
+                mark(owner[rows[touched]], seg_end[rows[touched]], BETWEEN_WAYPOINTS)
+            proven = lb0[todo] + lb1[todo] > motion[todo] + 2 * self.margin
+            todo = todo[~proven & (code[owner[todo]] != BETWEEN_WAYPOINTS)]
+        return todo, exact_end
+
+    def _exact_ends(self, lo_q, hi_q, kind, entity, lb0, lb1, result, owner, seg_end, mark, known=None):
+        """Exact distances at both ends of every item (once, when the exact level starts); known [n, 2]:
+        ends whose bound is an exact distance already (an anchor's), not computed again."""
         n = len(lo_q)
-        hit = touching[:n] | touching[n:]
+        todo = ~known if known is not None else np.ones((n, 2), dtype=bool)
+        both = np.concatenate([lo_q[todo[:, 0]], hi_q[todo[:, 1]]])
+        rows = np.concatenate([np.nonzero(todo[:, 0])[0], np.nonzero(todo[:, 1])[0]])
+        values, touching = self._exact_bound(both, kind[rows], entity[rows])
+        result.n_exact_distances += len(both)
+        k0 = int(todo[:, 0].sum())
+        new0, new1 = lb0.copy(), lb1.copy()
+        new0[rows[:k0]] = np.maximum(lb0[rows[:k0]], values[:k0])
+        new1[rows[k0:]] = np.maximum(lb1[rows[k0:]], values[k0:])
+        hit = np.zeros(n, dtype=bool)
+        hit[rows[touching]] = True
         mark(owner[hit], seg_end[hit], BETWEEN_WAYPOINTS)
-        return np.maximum(lb0, values[:n]), np.maximum(lb1, values[n:])
+        return new0, new1
 
     # ---- the proof -----------------------------------------------------------------------------------
     def certify(self, q_waypoints: np.ndarray, path_index: np.ndarray, n_paths: int) -> CertifyResult:
@@ -308,12 +413,18 @@ class SegmentCertifier:
         R = self.R.cpu().double().numpy()
         owner = path_index[item_seg]
         seg_end = item_seg + 1 - start_of[owner]  # the segment's end waypoint, index within its path
+        ends_w = np.stack([item_seg, item_seg + 1], axis=1)  # [n, 2] each item's end waypoints
+        q_all_np = q_all.cpu().double().numpy()
+        with torch.no_grad():  # every waypoint's link frames once; each item's pose at its two ends from them
+            rot_w, trans_w = self.model.link_frames(q_all)  # [W, L, 3, 3], [W, L, 3]
+            pose0 = self._item_poses(rot_w, trans_w, item_seg, kind, entity)
+            pose1 = self._item_poses(rot_w, trans_w, item_seg + 1, kind, entity)
         if self.fast is not None and self.has_env and (kind == 0).any():  # the links' own spheres at both ends
             e = np.nonzero(kind == 0)[0]
             with torch.no_grad():
-                links = torch.as_tensor(entity[e], device=dev)
-                for ends, bounds in ((lo_q, lb0), (hi_q, lb1)):
-                    spheres = self._sphere_env_bounds(torch.as_tensor(ends[e], device=dev, dtype=dt), links)
+                links, et = torch.as_tensor(entity[e], device=dev), torch.as_tensor(e, device=dev)
+                for (r, t), bounds in ((pose0, lb0), (pose1, lb1)):
+                    spheres = self._sphere_env_bounds(r[et], t[et], links)
                     bounds[e] = np.maximum(bounds[e], spheres.cpu().double().numpy())
 
         def mark(paths, ends, what):
@@ -325,14 +436,20 @@ class SegmentCertifier:
         depth = 0
         exact_done = np.zeros(len(kind), dtype=bool)  # the item's end bounds are exact distances
         while kind.size:
-            motion = self._motion(lo_q, hi_q, R, kind, entity)
+            motion = self._motion(lo_q, hi_q, R, kind, entity, pose0, pose1)
             # an entity that does not move along the sub-segment is as the discrete check found it: free
             proven = (lb0 + lb1 > motion + 2 * self.margin) | (motion == 0)
             need = ~proven & ~exact_done & (code[owner] != BETWEEN_WAYPOINTS)
             if need.any() and (self.fast is None or depth >= self.params.sphere_depth):
                 idx = np.nonzero(need)[0]
+                known = None
+                if depth == 0 and self.params.transfer_rounds:  # the ends are waypoints: anchors first
+                    still, exact_end = self._transfer_ends(idx, ends_w, kind, entity, owner, seg_end, lb0, lb1, motion,
+                                                           (pose0, pose1), (rot_w, trans_w), q_all_np, result, mark, code)
+                    proven[idx] = lb0[idx] + lb1[idx] > motion[idx] + 2 * self.margin
+                    idx, known = still, exact_end[still]
                 new0, new1 = self._exact_ends(lo_q[idx], hi_q[idx], kind[idx], entity[idx], lb0[idx], lb1[idx],
-                                              result, owner[idx], seg_end[idx], mark)
+                                              result, owner[idx], seg_end[idx], mark, known)
                 lb0[idx], lb1[idx], exact_done[idx] = new0, new1, True
                 proven[idx] = (new0 + new1 > motion[idx] + 2 * self.margin)
             keep = ~proven & (code[owner] != BETWEEN_WAYPOINTS)
@@ -340,11 +457,16 @@ class SegmentCertifier:
                 break
             lo_q, hi_q, lb0, lb1, exact_done = lo_q[keep], hi_q[keep], lb0[keep], lb1[keep], exact_done[keep]
             kind, entity, owner, seg_end = kind[keep], entity[keep], owner[keep], seg_end[keep]
+            kt = torch.as_tensor(np.nonzero(keep)[0], device=dev)
+            pose0, pose1 = (pose0[0][kt], pose0[1][kt]), (pose1[0][kt], pose1[1][kt])
             if depth >= self.params.max_depth:
                 mark(owner, seg_end, UNPROVEN)
                 break
             mid = (lo_q + hi_q) / 2  # bisect: the midpoint's bound, then both halves
             result.n_bisections += len(mid)
+            with torch.no_grad():
+                rot_m, trans_m = self.model.link_frames(torch.as_tensor(mid, device=dev, dtype=dt))
+                pose_m = self._item_poses(rot_m, trans_m, np.arange(len(mid)), kind, entity)
             lbm, touching = np.empty(len(mid)), np.zeros(len(mid), dtype=bool)
             if exact_done.any():
                 lbm[exact_done], touching[exact_done] = self._exact_bound(mid[exact_done], kind[exact_done],
@@ -352,10 +474,15 @@ class SegmentCertifier:
                 result.n_exact_distances += int(exact_done.sum())
                 mark(owner[touching], seg_end[touching], BETWEEN_WAYPOINTS)
             if (~exact_done).any():
-                lbm[~exact_done] = self._sphere_level(mid[~exact_done], kind[~exact_done], entity[~exact_done])
+                sph = torch.as_tensor(np.nonzero(~exact_done)[0], device=dev)
+                lbm[~exact_done] = self._sphere_level(mid[~exact_done], kind[~exact_done], entity[~exact_done],
+                                                      (pose_m[0][sph], pose_m[1][sph]))
             live = ~touching & (code[owner] != BETWEEN_WAYPOINTS)
             lo_q, hi_q = np.concatenate([lo_q[live], mid[live]]), np.concatenate([mid[live], hi_q[live]])
             lb0, lb1 = np.concatenate([lb0[live], lbm[live]]), np.concatenate([lbm[live], lb1[live]])
+            lt = torch.as_tensor(np.nonzero(live)[0], device=dev)
+            pose0, pose1 = (tuple(torch.cat([pose0[i][lt], pose_m[i][lt]]) for i in range(2)),
+                            tuple(torch.cat([pose_m[i][lt], pose1[i][lt]]) for i in range(2)))
             kind, entity, owner, seg_end, exact_done = (
                 np.concatenate([x[live], x[live]]) for x in (kind, entity, owner, seg_end, exact_done))
             depth += 1
