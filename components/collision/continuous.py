@@ -9,7 +9,8 @@ Motion bound. Along a straight joint-space segment with steps dq, a point p of l
 with o_j joint j's origin (its velocity is sum_j dq_j axis_j x (p - o_j)). R[l, j] is the chain of
 joint-origin distances from joint j to link l's joint plus the farthest hull vertex from that joint:
 constants of the URDF (motion_bounds). Tighter where the ends are known: within t of the start, a point is
-at most t |p1 - p0| plus the curve's distance from its chord (<= |p''| / 8, |p''| <= 2 (sum |dq|)^2 max R)
+at most t |p1 - p0| plus the curve's distance from its chord (<= |p''| / 8, |p''| <= (sum |dq|)^2 max R: each
+second partial d2p / dq_j dq_k is w_j x (w_k x (p - o_k)) for j <= k, at most R)
 away, and the largest |p1 - p0| over a hull is at one of its vertices.
 
 Clearance. With lower bounds c0, c1 of the distance between a link and the environment (or between the
@@ -249,7 +250,7 @@ class SegmentCertifier:
         """How far the items' links (or a pair's distal link relative to its proximal one) move along
         sub-segments lo_q -> hi_q [n, dof]: the linear bound sum_j |dq_j| R[l, j], or the chord bound
         (the largest hull-vertex displacement between the two ends' item poses, poses0 and poses1, plus
-        twice the curve's distance from its chord, |p''| / 8 with |p''| <= 2 (sum_j |dq_j|)^2 max_j R[l, j],
+        twice the curve's distance from its chord, |p''| / 8 with |p''| <= (sum_j |dq_j|)^2 max_j R[l, j],
         over the joints that move the item), whichever is smaller."""
         step = np.abs(hi_q - lo_q)
         out = np.empty(len(kind))
@@ -307,7 +308,7 @@ class SegmentCertifier:
         return out + 1e-6
 
     def _transfer_ends(self, todo, ends, kind, entity, owner, seg_end, lb0, lb1, motion, poses, frames, q_all,
-                       result, mark, code) -> tuple[np.ndarray, np.ndarray]:
+                       result, mark) -> tuple[np.ndarray, np.ndarray]:
         """Exact distances at a few anchor waypoints per (path, kind, entity), carried to the group's other
         segment ends by d(w) >= d(a) - chord(a, w) (the set distance changes by at most the largest
         displacement of a hull point between the two configurations): items todo [k] with end waypoints
@@ -349,8 +350,9 @@ class SegmentCertifier:
                 exact_end[rows[at_anchor], s_] = True
                 touched = at_anchor & touching[a]
                 mark(owner[rows[touched]], seg_end[rows[touched]], BETWEEN_WAYPOINTS)
-            proven = lb0[todo] + lb1[todo] > motion[todo] + 2 * self.margin
-            todo = todo[~proven & (code[owner[todo]] != BETWEEN_WAYPOINTS)]
+            # items of a path found touching stay: the exact ends after the rounds then see every touching
+            # waypoint of it, so that its first segment is the first touching one (as without anchors)
+            todo = todo[lb0[todo] + lb1[todo] <= motion[todo] + 2 * self.margin]
         return todo, exact_end
 
     def _exact_ends(self, lo_q, hi_q, kind, entity, lb0, lb1, result, owner, seg_end, mark, known=None):
@@ -445,7 +447,7 @@ class SegmentCertifier:
                 known = None
                 if depth == 0 and self.params.transfer_rounds:  # the ends are waypoints: anchors first
                     still, exact_end = self._transfer_ends(idx, ends_w, kind, entity, owner, seg_end, lb0, lb1, motion,
-                                                           (pose0, pose1), (rot_w, trans_w), q_all_np, result, mark, code)
+                                                           (pose0, pose1), (rot_w, trans_w), q_all_np, result, mark)
                     proven[idx] = lb0[idx] + lb1[idx] > motion[idx] + 2 * self.margin
                     idx, known = still, exact_end[still]
                 new0, new1 = self._exact_ends(lo_q[idx], hi_q[idx], kind[idx], entity[idx], lb0[idx], lb1[idx],

@@ -206,3 +206,23 @@ def test_anchor_transfer_gives_the_same_proof_with_fewer_exact_distances(model, 
     assert results[0].first_segment.tolist() == results[1].first_segment.tolist()
     assert (results[0].code == PROVEN).sum() >= 10
     assert results[1].n_exact_distances < results[0].n_exact_distances
+
+
+def test_the_first_touching_waypoint_is_found_with_anchors(model):
+    """certify called on a path that touches at two waypoints (2 and 6 of 9): the first segment reported is the
+    first touching one with anchors as without them (an anchor may land on the later one first)."""
+    from components.collision.continuous import ContinuousParams
+
+    q_start = model.q_start.numpy()
+    waypoints = np.linspace(q_start, q_start + np.array([1.8, 0, 0, 0, 0, 0, 0], np.float32), 9).astype(np.float32)
+    cubes = []
+    for k in (2, 6):
+        cube = trimesh.creation.box((0.01, 0.01, 0.01))
+        cube.apply_translation(model.fk_links(torch.as_tensor(waypoints[k])[None])["panda_link7"][0, :3, 3].double().numpy())
+        cubes.append(cube)
+    exact = RobotCollisionChecker(model, cubes)
+    assert exact.path_first_collision(waypoints) == 2
+    for rounds in (0, 4):
+        proof = SegmentCertifier(exact, ContinuousParams(transfer_rounds=rounds)).certify(
+            waypoints, np.zeros(len(waypoints), np.int64), 1)
+        assert proof.code.tolist() == [BETWEEN_WAYPOINTS] and proof.first_segment.tolist() == [2], rounds
