@@ -1131,6 +1131,19 @@ def twin_lead_trends(curves: dict[tuple, list[dict]], rows: list[dict] | None = 
     return lines
 
 
+def _curve_name(curve: list[dict], noise: str) -> str:
+    return f"{_model_name(curve[0])}, {noise}"
+
+
+def curve_colors(curves: dict[tuple, list[dict]], palette: list[str]) -> dict[str, str]:
+    """{curve name: colour}: one colour per model and noise, the same in every experiment's panel (in the
+    order the curves come, cycling through `palette`)."""
+    colors: dict[str, str] = {}
+    for (_, noise, *_), curve in curves.items():
+        colors.setdefault(_curve_name(curve, noise), palette[len(colors) % len(palette)])
+    return colors
+
+
 def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> list[str]:
     curves = learning_curves(rows)
     if not curves:
@@ -1169,25 +1182,32 @@ def learning_curve_section(rows: list[dict], out: Path, figures_dir: Path) -> li
         from components.evaluate.figures import _pyplot
 
         plt = _pyplot()
+        from matplotlib.lines import Line2D
+
         bases = sorted({k[0] for k in curves})
+        colors = curve_colors(curves, plt.rcParams["axes.prop_cycle"].by_key()["color"])
         fig, axes = plt.subplots(1, len(bases), figsize=(5.5 * len(bases), 3.8), dpi=100, squeeze=False)
         for ax, base in zip(axes[0], bases):
             for (b, noise, variant, *_), curve in curves.items():
                 if b != base:
                     continue
                 n = [r["scenes"]["train"] for r in curve]
-                (line,) = ax.plot(n, [100 * r["metrics"]["accuracy"] for r in curve], "o-",
-                                  label=f"{_model_name(curve[0])}, {noise}: all")
+                color = colors[_curve_name(curve, noise)]
+                ax.plot(n, [100 * r["metrics"]["accuracy"] for r in curve], "o-", color=color)
                 dep = [(_dependent(r) or {}).get("accuracy") for r in curve]
                 if all(d is not None for d in dep):
-                    ax.plot(n, [100 * d for d in dep], "s--", color=line.get_color(), label="... scene-dependent")
+                    ax.plot(n, [100 * d for d in dep], "s--", color=color)
             ax.set_xscale("log")
             ax.set_xticks(sizes, [str(size) for size in sizes])
             ax.minorticks_off()
             ax.set_xlabel("training scenes")
             ax.set_ylabel("test accuracy %")
             ax.set_title(base)
-            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # beside the axes: no line hidden
+        # one legend under the panels: a model keeps its colour in every panel, and no panel's legend covers another
+        handles = [Line2D([], [], color=color, marker="o") for color in colors.values()] + [
+            Line2D([], [], color="gray", marker="o", linestyle="-"), Line2D([], [], color="gray", marker="s", linestyle="--")]
+        fig.legend(handles, list(colors) + ["all test proposals", "scene-dependent proposals"], fontsize=7,
+                   loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=2)
         figures_dir.mkdir(parents=True, exist_ok=True)
         path = figures_dir / "learning_curve.png"
         fig.tight_layout()

@@ -173,6 +173,21 @@ def test_learning_curve_lists_each_size_at_p_half_and_at_the_tuned_threshold(tmp
     assert "| 70.0 / n/a | 80.0 / n/a |" in text and "60.0" not in text
 
 
+def test_a_model_keeps_its_colour_in_every_panel_of_the_learning_curve(tmp_path):
+    from pipeline.report import curve_colors, learning_curve_section, learning_curves
+
+    rows = [_row(base, accuracy=a, train=n) for base in ("tabletop_mugs", "varied_tabletop")
+            for a, n in ((0.7, 150), (0.8, 1200))]
+    rows += [{**_row(base, accuracy=a, train=n), "variant": "blind"} for base in ("tabletop_mugs", "varied_tabletop")
+             for a, n in ((0.6, 150), (0.65, 1200))]
+    curves = learning_curves(rows)
+    assert len(curves) == 4
+    colors = curve_colors(curves, ["red", "blue", "green"])
+    assert len(colors) == 2 and set(colors.values()) == {"red", "blue"}  # two models, one colour each, both panels
+    learning_curve_section(rows, tmp_path / "results.md", tmp_path / "img")
+    assert (tmp_path / "img" / "learning_curve.png").stat().st_size > 0
+
+
 def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     from pipeline.report import _model_name, find_variant, training_settings
 
