@@ -316,6 +316,7 @@ class SegmentCertifier:
         group's ends still not exact. -> (the items of todo still unproven, [n, 2] ends now exact)."""
         exact_end = np.zeros(ends.shape, dtype=bool)
         n_ent = max(len(self.exact.links), len(self.pair_a)) + 1
+        group_of = (owner * 2 + kind) * n_ent + entity  # [n] each item's (path, kind, entity) as one key
         for _ in range(self.params.transfer_rounds):
             if not todo.size:
                 break
@@ -326,7 +327,7 @@ class SegmentCertifier:
             item, side = item[open_end], side[open_end]
             if not item.size:
                 break  # every end exact already: the bisection's turn
-            group = (owner[item] * 2 + kind[item]) * n_ent + entity[item]
+            group = group_of[item]
             w = ends[item, side]
             order = np.lexsort((w, group))
             g_unique, first, count = np.unique(group[order], return_index=True, return_counts=True)
@@ -335,7 +336,7 @@ class SegmentCertifier:
             values, touching = self._exact_bound(q_all[a_w], kind[a_item], entity[a_item])
             result.n_exact_distances += len(a_w)
             # every todo item of an anchored group: its ends' bounds from the anchor
-            t_group = (owner[todo] * 2 + kind[todo]) * n_ent + entity[todo]
+            t_group = group_of[todo]
             slot = np.searchsorted(g_unique, t_group)
             slot = np.minimum(slot, len(g_unique) - 1)
             hit = g_unique[slot] == t_group
@@ -405,8 +406,8 @@ class SegmentCertifier:
         item_seg = seg[np.concatenate([s_env, s_pair])]  # each item's segment start waypoint
         kind = np.concatenate([np.zeros(len(s_env), np.int64), np.ones(len(s_pair), np.int64)])
         entity = np.concatenate([l_env, p_pair])
-        lo_q = q_all[item_seg].cpu().double().numpy() if item_seg.size else np.zeros((0, q_all.shape[1]))
-        hi_q = q_all[item_seg + 1].cpu().double().numpy() if item_seg.size else lo_q
+        q_all_np = q_all.cpu().double().numpy()  # [W, dof]: the items' ends and the anchors read it
+        lo_q, hi_q = q_all_np[item_seg], q_all_np[item_seg + 1]
         take = lambda bounds, rows, cols: bounds[rows, cols].cpu().double().numpy()  # noqa: E731
         lb0 = np.concatenate([take(env_lb, seg[s_env], l_env), take(pair_lb, seg[s_pair], p_pair)]) if item_seg.size \
             else np.zeros(0)
@@ -416,7 +417,6 @@ class SegmentCertifier:
         owner = path_index[item_seg]
         seg_end = item_seg + 1 - start_of[owner]  # the segment's end waypoint, index within its path
         ends_w = np.stack([item_seg, item_seg + 1], axis=1)  # [n, 2] each item's end waypoints
-        q_all_np = q_all.cpu().double().numpy()
         with torch.no_grad():  # every waypoint's link frames once; each item's pose at its two ends from them
             rot_w, trans_w = self.model.link_frames(q_all)  # [W, L, 3, 3], [W, L, 3]
             pose0 = self._item_poses(rot_w, trans_w, item_seg, kind, entity)
