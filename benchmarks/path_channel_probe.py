@@ -5,6 +5,8 @@ collisions). A probe for choosing path settings (session 27: `samples`), not a m
 
     python benchmarks/path_channel_probe.py <run dir> <n train scenes> '<PathChannelParams JSON>' ['<JSON>' ...]
     # e.g. ... /work/runs/v600_labels 100 '{"clearance": true}' '{"clearance": true, "samples": 32}'
+    # a setting's "sphere_protrusion" (metres; collision=fast's fit has 0.02) fits the robot's spheres tighter for it:
+    # ... '{"clearance": true, "samples": 32, "sphere_protrusion": 0.005}'
 
 The run must have path, plan_check and reference tasks (any run of the default model; `until=[encode,reference,
 path]` is enough). Prints the path channels' seconds a scene (one thread) and, per setting, the probe's test
@@ -41,21 +43,33 @@ def main() -> None:
     if ((run.manifest.get("config") or {}).get("model") or {}).get("blank_depth"):
         raise SystemExit(f"{args.run_dir}: a depth-blanked run; the probe reads the rendered depth (give it a run of "
                          "the full model)")
-    settings = [PathChannelParams(**json.loads(s)) for s in args.settings]
-    robot = None
+    from components.collision.fast_params import FastParams
+
+    parsed = [json.loads(s) for s in args.settings]
+    protrusions = [p.pop("sphere_protrusion", None) for p in parsed]  # the robot's sphere fit, not a channel setting
+    settings = [PathChannelParams(**p) for p in parsed]
+    robots: dict = {}  # one DepthRobot per sphere fit
+
+    def robot_for(scene, protrusion):
+        if protrusion not in robots:
+            fit = None if protrusion is None else FastParams(protrusion=float(protrusion),  # a grid fine enough for it
+                                                               sphere_spacing=min(0.004, float(protrusion) / 2.5))
+            robots[protrusion] = DepthRobot(robot_model(scene), fit)
+            print(f"sphere fit {protrusion or 'collision=fast default'}: {len(robots[protrusion].sphere_links)} spheres",
+                  flush=True)
+        return robots[protrusion]
     seconds = np.zeros(len(settings))
 
     def features(role: str, limit: int | None):
-        nonlocal robot
         channels, base = [[] for _ in settings], []
         for row in run.rows("path", role, limit):
             task = run.open(row)
             scene, grasps, ik, render = (task.inputs[k] for k in ("scene", "grasps", "ik", "render"))
-            robot = robot or DepthRobot(robot_model(scene))
             depth = np.array(render["depth"], dtype=np.float32)
             q, ok, uv = np.asarray(ik["q"]), np.asarray(ik["ok"]), np.asarray(grasps["uv"])
             for i, params in enumerate(settings):
                 started = time.perf_counter()
+                robot = robot_for(scene, protrusions[i])
                 channels[i].append(path_channel_values(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"],
                                                        uv, q, ok, params))
                 seconds[i] += time.perf_counter() - started

@@ -830,6 +830,75 @@ def paired_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str], li
     return lines, summary
 
 
+def _same_proposals(vectors: list[dict]) -> bool:
+    y, scene = np.asarray(vectors[0]["reachable"], dtype=bool), np.asarray(vectors[0]["scene"])
+    return all(len(v["reachable"]) == len(y) and np.array_equal(np.asarray(v["reachable"], dtype=bool), y)
+               and np.array_equal(np.asarray(v["scene"]), scene) for v in vectors[1:])
+
+
+def _disagreement(a: list[np.ndarray], b: list[np.ndarray] | None = None) -> list[float]:
+    """Shares of test proposals on which two runs' predictions differ: every pair within a (b None) or across a, b."""
+    pairs = [(x, y) for i, x in enumerate(a) for y in a[i + 1:]] if b is None else [(x, y) for x in a for y in b]
+    return [float(np.mean(x != y)) for x, y in pairs]
+
+
+def agreement_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str], list[str]]:
+    """Do the FCN and its per-pixel twin (PATH_TWIN_OF) make the same predictions? Per setting with at least two
+    trainings of one of the two models (`+train.replicate`): how often two of its trainings disagree at p = 0.5
+    (training noise: initialisation and batch order), how often the FCN and the twin disagree, the share of test
+    proposals wrong in every run of both, and the accuracy of each model's mean probability over the same number
+    of its runs (an ensemble averages the training noise out). Where the FCN differs from the twin (on average over
+    the pairs) no more than two trainings of one model differ at most, the context changes nothing beyond the noise. load(row) -> its
+    proposal vectors (injected by tests)."""
+    lines = ["| experiment | model | noise | train scenes, epochs | runs: full / twin | disagree (% of test "
+             "proposals): full vs full / twin vs twin / full vs twin | wrong in every run: all / scene-dep. (%) | "
+             "mean-probability ensembles of k runs each: full / twin, all / scene-dep. | the twin differs from the FCN |",
+             "|---|---|---|---:|---|---|---|---|---|"]
+    same, measured = 0, 0
+    for r in rows:
+        twin_variant = PATH_TWIN_OF.get(r.get("network"))
+        if _is_baseline(r) or r.get("replicate", 0) or twin_variant is None:
+            continue
+        twin = find_variant(rows, r, twin_variant)
+        if twin is None:
+            continue
+        fulls = [(x, load(x)) for x in sorted([r, *replicates_of(r, rows)], key=lambda x: x.get("replicate", 0))]
+        twins = [(x, load(x)) for x in sorted([twin, *replicates_of(twin, rows)], key=lambda x: x.get("replicate", 0))]
+        fulls, twins = [v for _, v in fulls if v is not None], [v for _, v in twins if v is not None]
+        if not fulls or not twins or max(len(fulls), len(twins)) < 2 or not _same_proposals(fulls + twins):
+            continue
+        y = np.asarray(fulls[0]["reachable"], dtype=bool)
+        reference = fulls[0].get("reference")
+        sd = None if reference is None else np.asarray(reference, dtype=bool) != y
+        pred_f = [np.asarray(v["p"]) >= 0.5 for v in fulls]
+        pred_t = [np.asarray(v["p"]) >= 0.5 for v in twins]
+        ff, tt, ft = _disagreement(pred_f), _disagreement(pred_t), _disagreement(pred_f, pred_t)
+        wrong = np.all([p != y for p in pred_f + pred_t], axis=0)
+        wrong_txt = f"{100 * wrong.mean():.2f} / " + ("n/a" if sd is None or not sd.any() else f"{100 * wrong[sd].mean():.1f}")
+        k = min(len(fulls), len(twins))
+        if k >= 2:
+            def ensemble(vectors):
+                right = (np.mean([np.asarray(v["p"]) for v in vectors[:k]], axis=0) >= 0.5) == y
+                return f"{100 * right.mean():.1f}" + ("" if sd is None or not sd.any() else f" / {100 * right[sd].mean():.1f}")
+            ensembles = f"k = {k}: {ensemble(fulls)}; {ensemble(twins)}"
+        else:
+            ensembles = "n/a (one run of one model)"
+        noise_level = max(ff + tt)  # the largest disagreement between two trainings of one model
+        alike = float(np.mean(ft)) <= noise_level  # the mean: a maximum over more cross pairs would be biased up
+        measured += 1
+        same += int(alike)
+        pct = lambda values: "-" if not values else " / ".join(f"{100 * v:.2f}" for v in values)  # noqa: E731
+        verdict = ("no more than two trainings of one model differ" if alike
+                   else f"more than two trainings of one model differ ({100 * np.mean(ft):.2f} on average against at most "
+                        f"{100 * noise_level:.2f})")
+        lines.append(f"| {r['experiment']} | {_model_name(r)} | {r['noise']} | {r['scenes']['train']}, {r['epochs']} | "
+                     f"{len(fulls)} / {len(twins)} | {pct(ff)}; {pct(tt)}; {pct(ft)} | {wrong_txt} | {ensembles} | "
+                     f"{verdict} |")
+    summary = [f"- the FCN differs from its per-pixel twin no more than two trainings of one model differ from each "
+               f"other in {same} of {measured} settings"] if measured else []
+    return lines, summary
+
+
 def spread_table(rows: list[dict]) -> list[str]:
     """Rows trained again from another initialisation and batch order (`+train.replicate=N`): per setting,
     the replicates' accuracies overall and on the scene-dependent subset, and whether the full model's
@@ -1313,6 +1382,17 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
         "scenes were drawn, not the training's own randomness (initialisation, batch order): the replicates "
         "above measure that, and a lead must clear both.",
         *paired_table(rows))
+    lines += _section(
+        "The FCN and its per-pixel twin: the same predictions?",
+        "Where a setting has two or more trainings of the full model or of its per-pixel twin (the same "
+        "inputs, path channels included, through 1x1 convolutions: it never sees a neighbouring pixel), how "
+        "often two runs' predictions at p = 0.5 differ on the test proposals: two trainings of one model "
+        "(another initialisation and batch order), and the FCN against the twin; the proposals every run "
+        "gets wrong; and the accuracy of each model's mean probability over k of its runs. Each pair is "
+        "listed. Where the FCN and the twin disagree (on average over their pairs) no more often than the most "
+        "two trainings of one model disagree, the FCN's context changes its predictions no more than the "
+        "training's noise does.",
+        *agreement_table(rows))
     lines += _section(
         "The goals of issue 10, met or not",
         "Each full model against the goals it is held to: it beats its context-free baseline (accuracy at "

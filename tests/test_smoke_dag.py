@@ -126,14 +126,36 @@ def test_the_path_channel_probe_scores_settings_on_a_finished_run(smoke):
     scores a small per-proposal MLP over them on the test scenes: one line a setting, accuracies in percent."""
     base, _, _ = smoke
     proc = subprocess.run([sys.executable, "benchmarks/path_channel_probe.py", str(base / "run1"), "2",
-                           '{"clearance": true}', '{"clearance": true, "samples": 16}', "--epochs", "1"], cwd=ROOT,
+                           '{"clearance": true}', '{"clearance": true, "samples": 16}',
+                           '{"clearance": true, "sphere_protrusion": 0.015}', "--epochs", "1"], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stdout.splitlines() if "seeds 0 | 1:" in line]
-    assert len(lines) == 2 and lines[1].startswith('{"clearance": true, "samples": 16}')
+    assert len(lines) == 3 and lines[1].startswith('{"clearance": true, "samples": 16}')
+    # a tighter sphere fit: more spheres than collision=fast's
+    fits = dict(line.removeprefix("sphere fit ").split(": ") for line in proc.stdout.splitlines()
+                if line.startswith("sphere fit "))
+    assert int(fits["0.015"].split()[0]) > int(fits["collision=fast default"].split()[0])
     values = [float(v) for line in lines for v in line.split("seeds 0 | 1: ")[1].replace("|", "/").split("/")
               if v.strip() != "nan"]
     assert values and all(0.0 <= v <= 100.0 for v in values)
+
+
+def test_shared_errors_splits_the_errors_every_run_makes_by_reason(smoke):
+    """benchmarks/shared_errors.py: the test grasps every run gets wrong, by label reason, with the path channels'
+    smallest clearance. One run given twice shares every one of its errors."""
+    base, _, first = smoke
+    proc = subprocess.run([sys.executable, "benchmarks/shared_errors.py", str(base / "run1"), str(base / "run1")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    head = proc.stdout.splitlines()[0]
+    solved = int(head.split(" IK-solved")[0].split(", ")[-1])
+    shared, right = int(head.split("wrong in all 2 runs: ")[1].split()[0]), int(head.split("right in all: ")[1])
+    assert shared + right == solved  # the same predictions twice: each solved grasp is wrong in both or right in both
+    assert proc.stdout.count("right in every run") >= 1
+    proc = subprocess.run([sys.executable, "benchmarks/shared_errors.py", str(base / "run1"), str(base / "nonesuch")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "nonesuch: no manifest.json" in proc.stderr
 
 
 def test_ik_channels_alone_and_the_seeds_eight_channels(smoke):

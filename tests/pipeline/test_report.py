@@ -626,3 +626,50 @@ def test_path_settings_do_not_keep_a_model_from_its_scene_blind_baseline():
     # another training setting still keeps them apart
     assert not _same_training(eight, {**scene_blind, "training": "loss.alpha=0.5",
                                       "training_apart_from_path": "loss.alpha=0.5"})
+
+
+def test_agreement_table_sets_the_fcn_against_its_twin_beside_the_training_noise():
+    from pipeline.report import agreement_table
+
+    rng = np.random.default_rng(5)
+    scene = np.repeat(np.arange(50), 40)
+    reachable = rng.random(len(scene)) < 0.4
+    reference = reachable.copy()
+    reference[:200] ^= True  # the first five scenes' proposals decided by the scene
+    hard = rng.random(len(scene)) < 0.05  # every run wrong there
+
+    def run(flip_share):  # a training: wrong on the hard proposals and on a random flip_share of the rest
+        wrong = hard | (rng.random(len(scene)) < flip_share)
+        return np.where(wrong != reachable, 0.8, 0.2)
+
+    def rows_with(full_flips, twin_flips):
+        rows, vectors = [], {}
+        for variant, flips in (("fcn_pixel_ik_path", full_flips), ("context_free_ik_path", twin_flips)):
+            for replicate, flip in enumerate(flips):
+                row = {**_variant_row(variant, 0.9, 0.8), "network": "fcn_pixel_ik_path", "replicate": replicate}
+                rows.append(row)
+                vectors[id(row)] = run(flip)
+        load = lambda r: {"p": vectors[id(r)], "reachable": reachable, "scene": scene,  # noqa: E731
+                          "reference": reference}
+        return rows, load
+
+    rows, load = rows_with([0.02, 0.02], [0.02, 0.02])  # the same model four times: alike
+    lines, summary = agreement_table(rows, load=load)
+    assert len(lines) == 3  # header, rule, one setting (its replicate 0)
+    cells = [c.strip() for c in lines[2].split("|")[1:-1]]
+    assert cells[4] == "2 / 2"
+    ff, tt, ft = (part.split(" / ") for part in cells[5].split("; "))
+    assert len(ff) == 1 and len(tt) == 1 and len(ft) == 4  # one pair within each model, four across
+    assert 2.0 < float(ff[0]) < 6.0  # two runs each 2% off at random: ~4% apart
+    assert 4.0 < float(cells[6].split(" / ")[0]) < 6.5  # the hard 5% wrong in every run (and a few shared flips)
+    assert cells[7].startswith("k = 2: ")
+    assert "in 1 of 1 settings" in summary[0]
+    # a twin far noisier than the FCN's trainings differ: not the same predictions
+    rows, load = rows_with([0.01, 0.01], [0.15])
+    lines, summary = agreement_table(rows, load=load)
+    cells = [c.strip() for c in lines[2].split("|")[1:-1]]
+    assert cells[4] == "2 / 1" and cells[7].startswith("n/a")
+    assert cells[8].startswith("more than two trainings") and "in 0 of 1 settings" in summary[0]
+    # one run of each: no measure of the training's noise, no row
+    rows, load = rows_with([0.01], [0.01])
+    assert len(agreement_table(rows, load=load)[0]) == 2
