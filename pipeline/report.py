@@ -316,7 +316,8 @@ def baseline_checks(row: dict, rows: list[dict], load=None) -> list[tuple[str, b
     model beats its context-free and its blanked baseline (and, for a path-channel model, the per-pixel model
     with the same path channels) on the scene-dependent proposals by more than TWIN_LEVEL points (the
     replicates' spread), with the 95% interval of that lead above 0 where both runs' test proposals can be read
-    (load(row) -> its proposal vectors, proposal_vectors by default), and clears the majority class by
+    (load(row) -> its proposal vectors, proposal_vectors by default) and by more than TWIN_LEVEL points at the
+    thresholds each one's validation scenes chose where both recorded them, and clears the majority class by
     MAJORITY_MARGIN points."""
     load = load or proposal_vectors
     mine = _dependent(row)
@@ -343,6 +344,12 @@ def baseline_checks(row: dict, rows: list[dict], load=None) -> list[tuple[str, b
             elif leads is not None and leads["sd"] is not None:
                 ok = ok and leads["sd"].sign > 0
                 interval = f", 95% interval of the lead {leads['sd'].text()} above 0"
+            # at p = 0.5 a baseline whose last epoch drifted in calibration can trail by more than the models
+            # differ: the lead must hold at the thresholds each one's validation scenes chose as well
+            tuned = _tuned(row, "scene_dependent_accuracy"), _tuned(other, "scene_dependent_accuracy")
+            if ok is not None and None not in tuned:
+                ok = ok and round(100 * (tuned[0] - tuned[1]), 6) > TWIN_LEVEL
+                interval += f"; at the tuned thresholds {_pct(tuned[0])} vs {_pct(tuned[1])}"
             checks.append((what + f" by > {TWIN_LEVEL} points ({_pct(mine['accuracy'])} vs {_pct(theirs['accuracy'])}"
                            f"{interval})", ok))
     majority = (row["metrics"].get("majority") or {}).get("accuracy")
@@ -844,10 +851,12 @@ def _disagreement(a: list[np.ndarray], b: list[np.ndarray] | None = None) -> lis
 
 def agreement_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str], list[str]]:
     """Do the FCN and its per-pixel twin (PATH_TWIN_OF) make the same predictions? Per setting with at least two
-    trainings of one of the two models (`+train.replicate`): how often two of its trainings disagree at p = 0.5
-    (training noise: initialisation and batch order), how often the FCN and the twin disagree, the share of test
-    proposals wrong in every run of both, and the accuracy of each model's mean probability over the same number
-    of its runs (an ensemble averages the training noise out). Where the FCN differs from the twin (on average over
+    trainings of one of the two models (`+train.replicate`): how often two of its trainings disagree (training
+    noise: initialisation and batch order), how often the FCN and the twin disagree, the share of test proposals
+    wrong in every run of both, and the accuracy of each model's mean probability over the same number of its runs
+    (an ensemble averages the training noise out). Each run predicts at the threshold its own validation scenes
+    chose (0.5 without one; an ensemble at its members' mean), so that a last epoch that drifted in calibration
+    does not count as a different prediction. Where the FCN differs from the twin (on average over
     the pairs) no more than two trainings of one model differ at most, the context changes nothing beyond the noise. load(row) -> its
     proposal vectors (injected by tests)."""
     lines = ["| experiment | model | noise | train scenes, epochs | runs: full / twin | disagree (% of test "
@@ -862,23 +871,27 @@ def agreement_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str],
         twin = find_variant(rows, r, twin_variant)
         if twin is None:
             continue
-        fulls = [(x, load(x)) for x in sorted([r, *replicates_of(r, rows)], key=lambda x: x.get("replicate", 0))]
-        twins = [(x, load(x)) for x in sorted([twin, *replicates_of(twin, rows)], key=lambda x: x.get("replicate", 0))]
-        fulls, twins = [v for _, v in fulls if v is not None], [v for _, v in twins if v is not None]
-        if not fulls or not twins or max(len(fulls), len(twins)) < 2 or not _same_proposals(fulls + twins):
+        def runs_of(row):  # (vectors, the threshold its validation scenes chose, else 0.5) of each replicate
+            members = sorted([row, *replicates_of(row, rows)], key=lambda x: x.get("replicate", 0))
+            loaded = [(load(x), _tuned(x, "threshold")) for x in members]
+            return [(v, 0.5 if t is None else float(t)) for v, t in loaded if v is not None]
+
+        fulls, twins = runs_of(r), runs_of(twin)
+        if not fulls or not twins or max(len(fulls), len(twins)) < 2 or not _same_proposals([v for v, _ in fulls + twins]):
             continue
-        y = np.asarray(fulls[0]["reachable"], dtype=bool)
-        reference = fulls[0].get("reference")
+        y = np.asarray(fulls[0][0]["reachable"], dtype=bool)
+        reference = fulls[0][0].get("reference")
         sd = None if reference is None else np.asarray(reference, dtype=bool) != y
-        pred_f = [np.asarray(v["p"]) >= 0.5 for v in fulls]
-        pred_t = [np.asarray(v["p"]) >= 0.5 for v in twins]
+        pred_f = [np.asarray(v["p"]) >= t for v, t in fulls]
+        pred_t = [np.asarray(v["p"]) >= t for v, t in twins]
         ff, tt, ft = _disagreement(pred_f), _disagreement(pred_t), _disagreement(pred_f, pred_t)
         wrong = np.all([p != y for p in pred_f + pred_t], axis=0)
         wrong_txt = f"{100 * wrong.mean():.2f} / " + ("n/a" if sd is None or not sd.any() else f"{100 * wrong[sd].mean():.1f}")
         k = min(len(fulls), len(twins))
         if k >= 2:
-            def ensemble(vectors):
-                right = (np.mean([np.asarray(v["p"]) for v in vectors[:k]], axis=0) >= 0.5) == y
+            def ensemble(members):  # the mean probability at the mean of the members' thresholds
+                p = np.mean([np.asarray(v["p"]) for v, _ in members[:k]], axis=0)
+                right = (p >= np.mean([t for _, t in members[:k]])) == y
                 return f"{100 * right.mean():.1f}" + ("" if sd is None or not sd.any() else f" / {100 * right[sd].mean():.1f}")
             ensembles = f"k = {k}: {ensemble(fulls)}; {ensemble(twins)}"
         else:
@@ -1329,7 +1342,8 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
     lines += main_table(rows)
     lines += ["", f"A verdict \"beats the seed\" stands only where the full model also beats its context-free and its "
               f"depth-blanked baseline (and a path-channel model its per-pixel twin with the same path channels) on "
-              f"the scene-dependent test proposals by more than {TWIN_LEVEL} points (the replicates' spread), the "
+              f"the scene-dependent test proposals by more than {TWIN_LEVEL} points (the replicates' spread) at "
+              f"p = 0.5 and at the thresholds each one's validation scenes choose, the "
               f"95% interval of that lead (a paired bootstrap over the test scenes) above 0, and "
               f"clears the majority class by "
               f"{MAJORITY_MARGIN:.0f} points, in every replicate of the setting where there are several "
@@ -1386,7 +1400,8 @@ def render_report(rows: list[dict], out: Path, figures_dir: Path, commands: list
         "The FCN and its per-pixel twin: the same predictions?",
         "Where a setting has two or more trainings of the full model or of its per-pixel twin (the same "
         "inputs, path channels included, through 1x1 convolutions: it never sees a neighbouring pixel), how "
-        "often two runs' predictions at p = 0.5 differ on the test proposals: two trainings of one model "
+        "often two runs' predictions differ on the test proposals, each run at the threshold its own validation "
+        "scenes chose (an ensemble at its members' mean threshold): two trainings of one model "
         "(another initialisation and batch order), and the FCN against the twin; the proposals every run "
         "gets wrong; and the accuracy of each model's mean probability over k of its runs. Each pair is "
         "listed. Where the FCN and the twin disagree (on average over their pairs) no more often than the most "

@@ -612,6 +612,25 @@ def test_a_verdict_needs_its_scene_dependent_lead_clear_of_zero_where_the_propos
     assert all(ok for _, ok in baseline_checks(full, rows, load=spread))
 
 
+def test_a_lead_at_p_05_must_hold_at_the_thresholds_the_validation_scenes_chose():
+    """A baseline whose last epoch drifted in calibration trails at p = 0.5 but not at its own tuned threshold:
+    the lead does not hold then; where neither run recorded a tuned threshold, p = 0.5 decides alone."""
+    from pipeline.report import baseline_checks
+
+    full = _variant_row("fcn_pixel", 0.92, 0.85)
+    cf, blind = _variant_row("context_free", 0.91, 0.80), _variant_row("blind", 0.90, 0.80)
+    rows = [full, cf, blind]
+    full["metrics"]["tuned"] = {"scene_dependent_accuracy": 0.85}
+    cf["metrics"]["tuned"] = {"scene_dependent_accuracy": 0.848}  # level once each picks its threshold
+    blind["metrics"]["tuned"] = {"scene_dependent_accuracy": 0.79}
+    checks = dict(baseline_checks(full, rows, load=lambda r: None))
+    context_free = next(what for what in checks if "context-free" in what)
+    assert checks[context_free] is False and "at the tuned thresholds 85.0 vs 84.8" in context_free
+    assert checks[next(what for what in checks if "blanked" in what)] is True  # +6.0 at the tuned thresholds too
+    del cf["metrics"]["tuned"]
+    assert all(ok for _, ok in baseline_checks(full, rows, load=lambda r: None))
+
+
 def test_path_settings_do_not_keep_a_model_from_its_scene_blind_baseline():
     """A full model with other path settings (model.path_samples=8) pairs with the context-free runs that read no
     path channels, as the default does, but not with a per-pixel twin or a blanked model that read other ones."""
@@ -651,9 +670,9 @@ def test_agreement_table_sets_the_fcn_against_its_twin_beside_the_training_noise
                 vectors[id(row)] = run(flip)
         load = lambda r: {"p": vectors[id(r)], "reachable": reachable, "scene": scene,  # noqa: E731
                           "reference": reference}
-        return rows, load
+        return rows, load, vectors
 
-    rows, load = rows_with([0.02, 0.02], [0.02, 0.02])  # the same model four times: alike
+    rows, load, vectors = rows_with([0.02, 0.02], [0.02, 0.02])  # the same model four times: alike
     lines, summary = agreement_table(rows, load=load)
     assert len(lines) == 3  # header, rule, one setting (its replicate 0)
     cells = [c.strip() for c in lines[2].split("|")[1:-1]]
@@ -664,12 +683,21 @@ def test_agreement_table_sets_the_fcn_against_its_twin_beside_the_training_noise
     assert 4.0 < float(cells[6].split(" / ")[0]) < 6.5  # the hard 5% wrong in every run (and a few shared flips)
     assert cells[7].startswith("k = 2: ")
     assert "in 1 of 1 settings" in summary[0]
+    # a run whose last epoch drifted in calibration predicts at the threshold its validation scenes chose: the
+    # same predictions, the same disagreements
+    vectors[id(rows[3])] = vectors[id(rows[3])] * 0.5  # 0.8 -> 0.4: every "reachable" below 0.5
+    rows[3]["metrics"]["tuned"] = {"threshold": 0.3}
+    squeezed = [c.strip() for c in agreement_table(rows, load=load)[0][2].split("|")[1:-1]]
+    assert squeezed[5:7] == cells[5:7]  # the disagreements and the shared errors (an ensemble mixes the two scales)
+    del rows[3]["metrics"]["tuned"]
+    drifted = [c.strip() for c in agreement_table(rows, load=load)[0][2].split("|")[1:-1]]
+    assert float(drifted[5].split("; ")[1]) > 30  # at 0.5 the twins would disagree on every reachable prediction
     # a twin far noisier than the FCN's trainings differ: not the same predictions
-    rows, load = rows_with([0.01, 0.01], [0.15])
+    rows, load, _ = rows_with([0.01, 0.01], [0.15])
     lines, summary = agreement_table(rows, load=load)
     cells = [c.strip() for c in lines[2].split("|")[1:-1]]
     assert cells[4] == "2 / 1" and cells[7].startswith("n/a")
     assert cells[8].startswith("more than two trainings") and "in 0 of 1 settings" in summary[0]
     # one run of each: no measure of the training's noise, no row
-    rows, load = rows_with([0.01], [0.01])
+    rows, load, _ = rows_with([0.01], [0.01])
     assert len(agreement_table(rows, load=load)[0]) == 2
