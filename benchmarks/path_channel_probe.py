@@ -6,7 +6,7 @@ collisions). A probe for choosing path settings (session 27: `samples`), not a m
     python benchmarks/path_channel_probe.py <run dir> <n train scenes> '<PathChannelParams JSON>' ['<JSON>' ...]
     # e.g. ... /work/runs/v600_labels 100 '{"clearance": true}' '{"clearance": true, "samples": 32}'
     # a setting's "sphere_protrusion" (metres; collision=fast's fit has 0.02) fits the robot's spheres tighter for it:
-    # ... '{"clearance": true, "samples": 32, "sphere_protrusion": 0.005}'
+    # ... '{"clearance": true, "samples": 32, "sphere_protrusion": 0.01}'; "hand_protrusion": the gripper links' alone
 
 The run must have path, plan_check and reference tasks (any run of the default model; `until=[encode,reference,
 path]` is enough). Prints the path channels' seconds a scene (one thread) and, per setting, the probe's test
@@ -46,17 +46,22 @@ def main() -> None:
     from components.collision.fast_params import FastParams
 
     parsed = [json.loads(s) for s in args.settings]
-    protrusions = [p.pop("sphere_protrusion", None) for p in parsed]  # the robot's sphere fit, not a channel setting
+    # the robot's sphere fit, not channel settings: every link's, or the gripper links' alone
+    protrusions = [(p.pop("sphere_protrusion", None), p.pop("hand_protrusion", None)) for p in parsed]
     settings = [PathChannelParams(**p) for p in parsed]
     robots: dict = {}  # one DepthRobot per sphere fit
 
+    def fit(protrusion):
+        return None if protrusion is None else FastParams(protrusion=float(protrusion),  # a grid fine enough for it
+                                                          sphere_spacing=min(0.004, float(protrusion) / 2.5))
+
     def robot_for(scene, protrusion):
         if protrusion not in robots:
-            fit = None if protrusion is None else FastParams(protrusion=float(protrusion),  # a grid fine enough for it
-                                                               sphere_spacing=min(0.004, float(protrusion) / 2.5))
-            robots[protrusion] = DepthRobot(robot_model(scene), fit)
-            print(f"sphere fit {protrusion or 'collision=fast default'}: {len(robots[protrusion].sphere_links)} spheres",
-                  flush=True)
+            every, hand = protrusion
+            robots[protrusion] = DepthRobot(robot_model(scene), fit(every), fit(hand))
+            name = "collision=fast default" if protrusion == (None, None) else \
+                (f"{every}" if hand is None else f"{every or 'default'}, hand {hand}")
+            print(f"sphere fit {name}: {len(robots[protrusion].sphere_links)} spheres", flush=True)
         return robots[protrusion]
     seconds = np.zeros(len(settings))
 

@@ -127,15 +127,17 @@ def test_the_path_channel_probe_scores_settings_on_a_finished_run(smoke):
     base, _, _ = smoke
     proc = subprocess.run([sys.executable, "benchmarks/path_channel_probe.py", str(base / "run1"), "2",
                            '{"clearance": true}', '{"clearance": true, "samples": 16}',
-                           '{"clearance": true, "sphere_protrusion": 0.015}', "--epochs", "1"], cwd=ROOT,
+                           '{"clearance": true, "sphere_protrusion": 0.015}', '{"clearance": true, "hand_protrusion": 0.01}',
+                           "--epochs", "1"], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stdout.splitlines() if "seeds 0 | 1:" in line]
-    assert len(lines) == 3 and lines[1].startswith('{"clearance": true, "samples": 16}')
-    # a tighter sphere fit: more spheres than collision=fast's
+    assert len(lines) == 4 and lines[1].startswith('{"clearance": true, "samples": 16}')
+    # a tighter sphere fit, of every link or of the gripper's alone: more spheres than collision=fast's
     fits = dict(line.removeprefix("sphere fit ").split(": ") for line in proc.stdout.splitlines()
                 if line.startswith("sphere fit "))
-    assert int(fits["0.015"].split()[0]) > int(fits["collision=fast default"].split()[0])
+    default = int(fits["collision=fast default"].split()[0])
+    assert int(fits["0.015"].split()[0]) > default and int(fits["default, hand 0.01"].split()[0]) > default
     values = [float(v) for line in lines for v in line.split("seeds 0 | 1: ")[1].replace("|", "/").split("/")
               if v.strip() != "nan"]
     assert values and all(0.0 <= v <= 100.0 for v in values)

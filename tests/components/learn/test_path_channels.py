@@ -236,3 +236,19 @@ def test_the_balls_hold_their_spheres(robot):
         apart = (local[members] - local[anchor]).norm(dim=1)
         assert apart.max() <= balls.reach[b] <= BALL_REACH + 1e-3
         assert float(balls.radius[b]) == pytest.approx(float(robot.radii[members].max()))
+
+
+def test_the_gripper_links_can_have_a_tighter_sphere_fit_of_their_own(robot):
+    """DepthRobot(hand_params=...): the gripper links' spheres from their own (tighter) fit, the arm's unchanged."""
+    from components.collision.fast_params import FastParams
+    from components.planning.depth import DepthRobot
+
+    tight = DepthRobot(robot.model, None, FastParams(protrusion=0.01, sphere_spacing=0.004))
+    names, tight_names = np.array(robot.sphere_links), np.array(tight.sphere_links)
+    gripper = set(robot.model.gripper_links)
+    arm, tight_arm = ~np.isin(names, list(gripper)), ~np.isin(tight_names, list(gripper))
+    assert list(names[arm]) == list(tight_names[tight_arm])
+    np.testing.assert_array_equal(robot.radii[torch.as_tensor(arm)].numpy(), tight.radii[torch.as_tensor(tight_arm)].numpy())
+    assert (~tight_arm).sum() > (~arm).sum()  # more, smaller spheres on the hand and fingers
+    assert tight.radii[torch.as_tensor(~tight_arm)].max() <= robot.radii[torch.as_tensor(~arm)].max()
+    assert tight.gripper_mask.sum() == (~tight_arm).sum()
