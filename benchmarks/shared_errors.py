@@ -12,7 +12,6 @@ shared error whose clearance lies where the right answers of the other label lie
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -27,39 +26,28 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("run_dirs", nargs="+")
     args = parser.parse_args()
-    from pipeline.report import _open
+    import zarr
 
-    def tasks(run_dir: str) -> list[dict]:
-        manifest = Path(run_dir) / "manifest.json"
-        if not manifest.is_file():
-            raise SystemExit(f"{run_dir}: no manifest.json (give the output directories of finished runs)")
-        return json.loads(manifest.read_text())["tasks"]
+    from benchmarks.stored_run import StoredRun
 
-    inputs: dict[int, dict[str, str]] = {}
-    for t in tasks(args.run_dirs[0]):
-        if t.get("role") == "test" and t["stage"] in ("grasps", "path", "plan_check"):
-            inputs.setdefault(t["scene"], {})[t["stage"]] = t["path"]
-    scenes = sorted(inputs)
-    images = []
-    for run_dir in args.run_dirs:
-        evaluate = [t for t in tasks(run_dir) if t["stage"] == "evaluate"]
-        if not evaluate:
-            raise SystemExit(f"{run_dir}: no evaluate task in its manifest")
-        images.append(np.asarray(_open(evaluate[0]["path"])["p"][...]))  # [test scenes, H, W]
-        if len(images[-1]) != len(scenes):
-            raise SystemExit(f"{run_dir}: {len(images[-1])} test scenes, {args.run_dirs[0]} has {len(scenes)}")
+    runs = [StoredRun(run_dir) for run_dir in args.run_dirs]
+    first = runs[0]
+    test_rows = [first.rows(stage, "test") for stage in ("grasps", "path", "plan_check")]  # each in scene order
+    if len({tuple(t["scene"] for t in rows) for rows in test_rows}) != 1:
+        raise SystemExit(f"{first.name}: its grasps, path and plan_check tasks cover different test scenes")
+    images = [np.asarray(run.artifact("evaluate")["p"][...]) for run in runs]  # [test scenes, H, W] each
+    for run, image in zip(runs, images):
+        if len(image) != len(test_rows[0]):
+            raise SystemExit(f"{run.name}: {len(image)} test scenes, {first.name} has {len(test_rows[0])}")
     y, reason, clearance, p = [], [], [], []
-    for i, scene in enumerate(scenes):
-        missing = {"grasps", "path", "plan_check"} - set(inputs[scene])
-        if missing:
-            raise SystemExit(f"{args.run_dirs[0]}: test scene {scene} has no {', '.join(sorted(missing))} task")
-        uv = np.asarray(_open(inputs[scene]["grasps"])["uv"][...])
-        labels = _open(inputs[scene]["plan_check"])
+    for i, (grasps, path, plan_check) in enumerate(zip(*test_rows)):
+        uv = np.asarray(zarr.open_group(grasps["path"], mode="r")["uv"][...])
+        labels = zarr.open_group(plan_check["path"], mode="r")
         y.append(np.asarray(labels["reachable"][...], dtype=bool))
         reason.append(np.asarray(labels["reason"][...]))
-        channels = np.asarray(_open(inputs[scene]["path"])["channels"][...])  # [n, 12]: gap, shell, clearance x 4
+        channels = np.asarray(zarr.open_group(path["path"], mode="r")["channels"][...])  # [n, 12]: gap, shell, clearance x 4
         if channels.shape[1] < 12:
-            raise SystemExit(f"{args.run_dirs[0]}: its path channels have no clearance group (model.path_clearance)")
+            raise SystemExit(f"{first.name}: its path channels have no clearance group (model.path_clearance)")
         clearance.append(channels[:, 8:12].min(axis=1))
         p.append(np.stack([image[i][uv[:, 1], uv[:, 0]] for image in images], axis=1))
     y, reason, clearance, p = (np.concatenate(x) for x in (y, reason, clearance, p))

@@ -765,15 +765,21 @@ def proposal_vectors(row: dict) -> dict | None:
         return None
 
 
+def _same_proposals(vectors: list[dict]) -> bool:
+    """Proposal vectors of the same test proposals: the same labels of the same scenes, in the same order."""
+    y, scene = np.asarray(vectors[0]["reachable"], dtype=bool), np.asarray(vectors[0]["scene"])
+    return all(len(v["reachable"]) == len(y) and np.array_equal(np.asarray(v["reachable"], dtype=bool), y)
+               and np.array_equal(np.asarray(v["scene"]), scene) for v in vectors[1:])
+
+
 def paired_leads(mine: dict, theirs: dict) -> dict | None:
     """{"all": lead, "sd": lead or None} of one model's proposal vectors over another's (accuracy at p = 0.5,
     components/evaluate/paired.py); None where they are not the same test proposals and labels."""
     from components.evaluate.paired import paired_lead
 
-    y, scene = np.asarray(mine["reachable"], dtype=bool), np.asarray(mine["scene"])
-    if len(theirs["reachable"]) != len(y) or not (np.array_equal(np.asarray(theirs["reachable"], dtype=bool), y)
-                                               and np.array_equal(np.asarray(theirs["scene"]), scene)):
+    if not _same_proposals([mine, theirs]):
         return None
+    y, scene = np.asarray(mine["reachable"], dtype=bool), np.asarray(mine["scene"])
     right_a, right_b = (np.asarray(mine["p"]) >= 0.5) == y, (np.asarray(theirs["p"]) >= 0.5) == y
     reference = mine["reference"]
     return {"all": paired_lead(right_a, right_b, scene),
@@ -837,12 +843,6 @@ def paired_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str], li
     return lines, summary
 
 
-def _same_proposals(vectors: list[dict]) -> bool:
-    y, scene = np.asarray(vectors[0]["reachable"], dtype=bool), np.asarray(vectors[0]["scene"])
-    return all(len(v["reachable"]) == len(y) and np.array_equal(np.asarray(v["reachable"], dtype=bool), y)
-               and np.array_equal(np.asarray(v["scene"]), scene) for v in vectors[1:])
-
-
 def _disagreement(a: list[np.ndarray], b: list[np.ndarray] | None = None) -> list[float]:
     """Shares of test proposals on which two runs' predictions differ: every pair within a (b None) or across a, b."""
     pairs = [(x, y) for i, x in enumerate(a) for y in a[i + 1:]] if b is None else [(x, y) for x in a for y in b]
@@ -856,13 +856,18 @@ def agreement_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str],
     wrong in every run of both, and the accuracy of each model's mean probability over the same number of its runs
     (an ensemble averages the training noise out). Each run predicts at the threshold its own validation scenes
     chose (0.5 without one; an ensemble at its members' mean), so that a last epoch that drifted in calibration
-    does not count as a different prediction. Where the FCN differs from the twin (on average over
-    the pairs) no more than two trainings of one model differ at most, the context changes nothing beyond the noise. load(row) -> its
-    proposal vectors (injected by tests)."""
+    does not count as a different prediction. Where the FCN differs from the twin (on average over the pairs) no
+    more than two trainings of one model differ at most, the context changes nothing beyond the noise.
+    load(row) -> its proposal vectors (injected by tests)."""
     lines = ["| experiment | model | noise | train scenes, epochs | runs: full / twin | disagree (% of test "
              "proposals): full vs full / twin vs twin / full vs twin | wrong in every run: all / scene-dep. (%) | "
              "mean-probability ensembles of k runs each: full / twin, all / scene-dep. | the twin differs from the FCN |",
              "|---|---|---|---:|---|---|---|---|---|"]
+    def runs_of(row):  # (vectors, the threshold its validation scenes chose, else 0.5) of each replicate
+        members = sorted([row, *replicates_of(row, rows)], key=lambda x: x.get("replicate", 0))
+        loaded = [(load(x), _tuned(x, "threshold")) for x in members]
+        return [(v, 0.5 if t is None else float(t)) for v, t in loaded if v is not None]
+
     same, measured = 0, 0
     for r in rows:
         twin_variant = PATH_TWIN_OF.get(r.get("network"))
@@ -871,11 +876,6 @@ def agreement_table(rows: list[dict], load=proposal_vectors) -> tuple[list[str],
         twin = find_variant(rows, r, twin_variant)
         if twin is None:
             continue
-        def runs_of(row):  # (vectors, the threshold its validation scenes chose, else 0.5) of each replicate
-            members = sorted([row, *replicates_of(row, rows)], key=lambda x: x.get("replicate", 0))
-            loaded = [(load(x), _tuned(x, "threshold")) for x in members]
-            return [(v, 0.5 if t is None else float(t)) for v, t in loaded if v is not None]
-
         fulls, twins = runs_of(r), runs_of(twin)
         if not fulls or not twins or max(len(fulls), len(twins)) < 2 or not _same_proposals([v for v, _ in fulls + twins]):
             continue

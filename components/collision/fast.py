@@ -48,6 +48,14 @@ class FastStats(CheckStats):
     sphere_seconds: float = 0.0
 
 
+def fit_link(geometry, params: FastParams):
+    """One link's spheres (LinkSpheres) under params: its protrusion and grid as link_fit_params sets them for the
+    link's hull (geometry: a LinkGeometry)."""
+    protrusion, spacing = link_fit_params(geometry.hull, params.protrusion, params.protrusion_fraction,
+                                          params.sphere_spacing)
+    return fit_link_spheres(geometry.hull, protrusion, spacing, max_spheres=256)
+
+
 class FastCollisionChecker:
     """Same public API as RobotCollisionChecker (gripper_in_collision, first_collisions,
     path_first_collision, in_collision) with identical results."""
@@ -62,11 +70,7 @@ class FastCollisionChecker:
         self.exact = exact or RobotCollisionChecker(model, environment_meshes)
         self.links = self.exact.links
         device, dtype = model.device, model.dtype
-        fits = []
-        for geometry in self.exact.geometry:
-            protrusion, spacing = link_fit_params(geometry.hull, self.params.protrusion, self.params.protrusion_fraction,
-                                                  self.params.sphere_spacing)
-            fits.append(fit_link_spheres(geometry.hull, protrusion, spacing, max_spheres=256))
+        fits = [fit_link(geometry, self.params) for geometry in self.exact.geometry]
         self.spheres = dict(zip(self.links, fits))
         n_links, s_max = len(self.links), max(len(f.radii) for f in fits)
         centers = np.zeros((n_links, s_max, 3))

@@ -128,15 +128,14 @@ class DepthRobot:
     checker (robot only)."""
 
     def __init__(self, model, fast_params=None, hand_params=None):
-        from components.collision.fast import FastCollisionChecker
+        from components.collision.fast import FastCollisionChecker, fit_link
 
         self.model = model
         self.self_checker = FastCollisionChecker(model, [], fast_params)  # no environment: self-collision only
         spheres = self.self_checker.spheres
         if hand_params is not None:  # the gripper's links with a fit of their own (a tighter one), the arm's as above
-            hand = FastCollisionChecker(model, [], hand_params).spheres
-            gripper_links = set(model.gripper_links)
-            spheres = {link: hand[link] if link in gripper_links else fit for link, fit in spheres.items()}
+            geometry = dict(zip(self.self_checker.links, self.self_checker.exact.geometry))
+            spheres = {**spheres, **{link: fit_link(geometry[link], hand_params) for link in model.gripper_links}}
         groups = model.attachment_points({link: s.centers for link, s in spheres.items()})
         self.groups = [(joint, points) for joint, points, _ in groups]
         names = [n for _, _, ns in groups for n in ns]
