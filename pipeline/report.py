@@ -130,7 +130,7 @@ def network_name(model: dict) -> str:
 def training_settings(config: dict, path: bool = True) -> str:
     """The training settings a row differs by from the project's defaults, read from conf/ (focal alpha of the
     experiment's file or else conf/config.yaml, weight decay of conf/config.yaml, the corpus's own instances a
-    class, the model's own context channels and pixel-path width; a constant rate and no weight average and no reason loss, which are absent there),
+    class, the model's own context channels and pixel-path width, the rate's schedule (a run made before the key: constant); no weight average and no reason loss, which are absent there),
     as a short label; rows pair with baselines of the same settings only
     ("" for the defaults)."""
     parts = []
@@ -142,8 +142,10 @@ def training_settings(config: dict, path: bool = True) -> str:
     alpha = (config.get("loss") or {}).get("alpha", default_alpha)
     if alpha != default_alpha:
         parts.append(f"loss.alpha={alpha}")
+    # the project's schedule (conf/config.yaml; absent there, and in runs made before the key: constant)
+    default_schedule = _conf_value("config.yaml", "train.lr_schedule") or "constant"
     schedule = train.get("lr_schedule", "constant")
-    if schedule != "constant":
+    if schedule != default_schedule:
         parts.append(f"lr {schedule}")
     ema = train.get("ema_decay", 0.0)
     if ema:

@@ -449,8 +449,9 @@ def path_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     depth = np.array(inputs["render"]["depth"], dtype=np.float32)  # a copy: a store's arrays may be read-only
     if model["blank_depth"]:
         depth = np.zeros_like(depth)
-    robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot
-        canonical_json(scene.attrs["robot"]), lambda: DepthRobot(robot_model(scene)))
+    robot = RESOURCES.per_thread("depth-robots", 2).get_or_build(  # its sphere fit: ~1 s, once per robot and fit
+        canonical_json([scene.attrs["robot"], path_params.hand_protrusion]),
+        lambda: DepthRobot(robot_model(scene), None, path_params.hand_fit()))
     started = time.perf_counter()
     channels = path_channel_values(depth, scene_camera(scene), robot, scene.attrs["robot"]["q_start"], grasps["uv"],
                                    ik["q"], ik["ok"], path_params)  # [m, C]
@@ -504,10 +505,13 @@ def patience_epochs(train: dict, keep_best: str | None) -> int | None:
 # window before the channels are computed (session 23, for the Kinect model's invalidated edges).
 # `model.path_points=true`: a fourth group, where in the image each quarter's arm and hand spheres come nearest
 # the surfaces, which the default model (fcn_pixel) reads its own features at (session 24).
+# `+model.path_hand_protrusion=0.01` (metres; 0 off): the gripper links' spheres from a tighter fit of their own
+# (session 31; the arm's keep collision=fast's 2 cm).
 PATH_CHANNEL_KEYS = {"path_samples": "samples", "path_footprint": "footprint", "path_clearance": "clearance",
-                     "path_hole_window": "hole_window", "path_points": "points"}
+                     "path_hole_window": "hole_window", "path_points": "points",
+                     "path_hand_protrusion": "hand_protrusion"}
 # the options added after runs were made (name -> "off"): absent from keys and attrs when off
-PATH_LATE_OPTIONS = {"hole_window": 0, "points": False}
+PATH_LATE_OPTIONS = {"hole_window": 0, "points": False, "hand_protrusion": 0.0}
 
 
 def path_settings(path_params) -> dict:
@@ -524,8 +528,8 @@ def path_channel_params(model: dict):
     from components.learn.path_params import FOOTPRINT_MODES, PathChannelParams
 
     defaults = PathChannelParams()
-    samples, footprint, clearance, hole_window, points = (model.get(key, getattr(defaults, field))
-                                                          for key, field in PATH_CHANNEL_KEYS.items())
+    samples, footprint, clearance, hole_window, points, hand_protrusion = (
+        model.get(key, getattr(defaults, field)) for key, field in PATH_CHANNEL_KEYS.items())
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 4 or samples % 4:
         raise ValueError(f"model.path_samples must be a positive multiple of 4 (the path's 4 parts), got {samples!r}")
     if footprint not in FOOTPRINT_MODES:
@@ -537,13 +541,16 @@ def path_channel_params(model: dict):
         raise ValueError(f"model.path_hole_window must be 0 (off) or an odd number of pixels, got {hole_window!r}")
     if not isinstance(points, bool):
         raise ValueError(f"model.path_points must be true or false, got {points!r}")
+    if isinstance(hand_protrusion, bool) or not isinstance(hand_protrusion, (int, float)) \
+            or not 0 <= hand_protrusion <= 0.05:
+        raise ValueError(f"model.path_hand_protrusion must be 0 (off) or metres in (0, 0.05], got {hand_protrusion!r}")
     if points and not model.get("path_channels", False):
         raise ValueError("model.path_points=true needs model.path_channels=true (the points are the path channels' "
                          "fourth group)")
     if not model.get("path_channels", False):
         return None
     return PathChannelParams(samples=samples, footprint=footprint, clearance=clearance, hole_window=hole_window,
-                             points=points)
+                             points=points, hand_protrusion=float(hand_protrusion))
 
 
 def train_params_from_config(params: dict, seed: int = 0, num_threads: int | None = None):

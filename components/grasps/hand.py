@@ -48,3 +48,19 @@ def hand_probe_segments(params: GraspParams) -> tuple[np.ndarray, np.ndarray]:
     """Probe segments through all hand boxes: (starts [S, 3], ends [S, 3]) in the TCP frame."""
     parts = [box_probe_segments(lo, hi, params.collision_spacing) for lo, hi in hand_boxes(params).values()]
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def hand_probe_screen(params: GraspParams) -> np.ndarray:
+    """[S] bool over hand_probe_segments: the probes a colliding hand meets most often, cast first so that the
+    rest are cast only for the hands none of them meets (the verdict is the same: any probe). They are each
+    finger's segments along the approach axis and the palm's segments on its face toward the fingers: on the
+    main job's scenes 12 of 144 probes, meeting 98.5% of the colliding hands (benchmarks/grasp_probe_screen.py)."""
+    boxes = hand_boxes(params)
+    screen = []
+    for name, (lo, hi) in boxes.items():
+        starts, ends = box_probe_segments(lo, hi, params.collision_spacing)
+        if name == "palm":  # across the palm's face toward the fingers (z = its top)
+            screen.append((starts[:, 2] == hi[2]) & (ends[:, 2] == hi[2]) & (starts[:, 1] != ends[:, 1]))
+        else:  # along the approach axis
+            screen.append(starts[:, 2] != ends[:, 2])
+    return np.concatenate(screen)

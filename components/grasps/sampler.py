@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 
 from components.geometry import grasp_frames_camera, invert_transform
-from components.grasps.hand import hand_probe_segments
+from components.grasps.hand import hand_probe_screen, hand_probe_segments
 from components.grasps.params import GraspParams
 from components.grasps.raycast import MeshRaycaster, concatenate_meshes
 from components.world.camera import Camera
@@ -88,6 +88,7 @@ def propose_grasps(scene: SceneGeometry, camera: Camera, params: GraspParams, se
             return GraspProposals.empty()
 
         probe_starts, probe_ends = hand_probe_segments(params)
+        probe_screen = hand_probe_screen(params)
         chosen = []  # per object: (pixel rows of `pixels`, best candidate, score, contacts, contact normals)
         for k, mesh in enumerate(object_meshes):
             rows = np.flatnonzero(owners == k)
@@ -97,7 +98,8 @@ def propose_grasps(scene: SceneGeometry, camera: Camera, params: GraspParams, se
             collision_caster = scene_caster if params.collide_with == "scene" else object_caster
             with object_caster.kept():
                 best, score, contacts, contact_normals = _best_grasps(
-                    points[rows], normals[rows], object_caster, collision_caster, params, probe_starts, probe_ends)
+                    points[rows], normals[rows], object_caster, collision_caster, params, probe_starts, probe_ends,
+                    probe_screen)
             keep = best >= 0
             chosen.append((rows[keep], best[keep], score[keep], contacts[keep], contact_normals[keep]))
     if not chosen or sum(c[0].size for c in chosen) == 0:
@@ -158,7 +160,7 @@ def _first_object_hits(scene_caster: MeshRaycaster, face_owner: np.ndarray, came
 
 def _best_grasps(points: np.ndarray, normals: np.ndarray, object_caster: MeshRaycaster,
                  collision_caster: MeshRaycaster, params: GraspParams, probe_starts: np.ndarray,
-                 probe_ends: np.ndarray):
+                 probe_ends: np.ndarray, probe_screen: np.ndarray | None = None):
     """The best valid candidate per surface point of one object.
 
     points, normals: [n, 3] camera frame. Returns (best [n] int64 candidate index or -1, score [n],
@@ -190,7 +192,7 @@ def _best_grasps(points: np.ndarray, normals: np.ndarray, object_caster: MeshRay
                 break
             candidate = ranking[todo, rank]
             grasp = todo * n_cand + candidate  # flat (row, candidate) index into frames
-            free = ~_hand_collides(frames[grasp], collision_caster, probe_starts, probe_ends)
+            free = ~_hand_collides(frames[grasp], collision_caster, probe_starts, probe_ends, probe_screen)
             done, candidate, grasp = todo[free], candidate[free], grasp[free]
             pending[done] = False
             best[rows[done]] = candidate
@@ -253,9 +255,24 @@ def _finger_contacts(starts: np.ndarray, motion: np.ndarray, cast: np.ndarray, c
 
 
 def _hand_collides(frames: np.ndarray, caster: MeshRaycaster, probe_starts: np.ndarray,
-                   probe_ends: np.ndarray) -> np.ndarray:
+                   probe_ends: np.ndarray, screen: np.ndarray | None = None) -> np.ndarray:
     """Whether any probe segment of the open hand meets the mesh. frames: [g, 4, 4] camera_from_tcp;
-    probe_starts, probe_ends: [S, 3] TCP frame. Returns [g] bool."""
+    probe_starts, probe_ends: [S, 3] TCP frame; screen: [S] bool, the probes cast first (hand_probe_screen): the
+    others only for the hands none of those meets, the same verdict for a third of the rays on the main job.
+    Returns [g] bool."""
+    if screen is None or screen.all() or not screen.any():
+        return _probes_meet(frames, caster, probe_starts, probe_ends)
+    meets = _probes_meet(frames, caster, probe_starts[screen], probe_ends[screen])
+    rest = np.flatnonzero(~meets)
+    meets[rest] = _probes_meet(frames[rest], caster, probe_starts[~screen], probe_ends[~screen])
+    return meets
+
+
+def _probes_meet(frames: np.ndarray, caster: MeshRaycaster, probe_starts: np.ndarray,
+                 probe_ends: np.ndarray) -> np.ndarray:
+    """[g] bool: any of the probe segments [S, 3] in the TCP frames [g, 4, 4] meets the mesh."""
+    if len(frames) == 0:
+        return np.zeros(0, dtype=bool)
     segment = probe_ends - probe_starts  # [S, 3]
     length = np.linalg.norm(segment, axis=1)  # [S]
     rotation, translation = frames[:, :3, :3], frames[:, :3, 3]

@@ -25,6 +25,10 @@ class PathChannelParams:
     # lie ((u + 0.5) / W, (v + 0.5) / H of the projected centre, clamped into the image): 4 x segments channels,
     # for a network that reads its own features there (model.path_points)
     points: bool = False
+    # metres the gripper links' spheres may reach outside their hulls; 0: the collision checker's own fit for every
+    # link (collision=fast's 2 cm). A tighter fit of the hand, which makes most of the path's contacts, reads the
+    # clearance nearer the true surfaces (session 30's probe: +0.3-0.9 scene-dependent on varied_tabletop)
+    hand_protrusion: float = 0.0
 
     def __post_init__(self):
         if self.samples < 1 or self.segments < 1 or self.samples % self.segments:
@@ -40,8 +44,21 @@ class PathChannelParams:
             raise ValueError(f"path channels: hole_window must be 0 (off) or an odd number of pixels, got {self.hole_window!r}")
         if not isinstance(self.points, bool):
             raise ValueError(f"path channels: points must be true or false, got {self.points!r}")
+        if isinstance(self.hand_protrusion, bool) or not isinstance(self.hand_protrusion, (int, float)) \
+                or not 0 <= self.hand_protrusion <= 0.05:
+            raise ValueError(f"path channels: hand_protrusion must be 0 (off) or metres in (0, 0.05], got "
+                             f"{self.hand_protrusion!r}")
         if self.footprint not in FOOTPRINT_MODES:
             raise ValueError(f"path channels: footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {self.footprint!r}")
+
+    def hand_fit(self):
+        """The FastParams of the gripper links' own sphere fit (DepthRobot's hand_params), None at 0: a grid fine
+        enough for the protrusion."""
+        if not self.hand_protrusion:
+            return None
+        from components.collision.fast_params import FastParams
+
+        return FastParams(protrusion=float(self.hand_protrusion), sphere_spacing=min(0.004, self.hand_protrusion / 2.5))
 
     @property
     def n_points(self) -> int:

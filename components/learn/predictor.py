@@ -187,8 +187,9 @@ class ReachabilityPredictor:
         from components.robot.model import RobotModel, RobotSpec
 
         key = json.dumps(robot, sort_keys=True)
-        if key not in self._depth_robots:
-            self._depth_robots[key] = DepthRobot(RobotModel(RobotSpec.from_config(robot)))
+        if key not in self._depth_robots:  # the gripper's own sphere fit where the checkpoint's path channels had one
+            hand_fit = self.path_channels.hand_fit() if self.path_channels is not None else None
+            self._depth_robots[key] = DepthRobot(RobotModel(RobotSpec.from_config(robot)), None, hand_fit)
         return self._depth_robots[key]
 
 

@@ -33,6 +33,7 @@ def _run(tmp_path, *overrides):
     ("model.path_samples=30", "model.path_samples must be a positive multiple of 4 (the path's 4 parts), got 30"),
     ("+model.path_footprint=maybe", "model.path_footprint must be one of none, all, arm, got 'maybe'"),
     ("+model.path_hole_window=8", "model.path_hole_window must be 0 (off) or an odd number of pixels, got 8"),
+    ("+model.path_hand_protrusion=0.2", "model.path_hand_protrusion must be 0 (off) or metres in (0, 0.05], got 0.2"),
     ("model.path_clearance=maybe", "Value 'maybe' is not a valid bool (type str)\n    full_key: model.path_clearance"),
     ("model.path_points=maybe", "Value 'maybe' is not a valid bool (type str)\n    full_key: model.path_points"),
     ("noise=kinect noise.sensor_width_px=100", "noise.sensor_width_px: must be 0 or a multiple of camera.width (64), "

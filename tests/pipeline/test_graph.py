@@ -106,6 +106,9 @@ def test_path_channels_are_per_scene_and_shared_by_models_that_read_them_alike(b
     # the image points (a fourth group): their own keys when on, the old keys off
     assert not set(path_keys("model.path_points=true").values()) & set(default.values())
     assert path_keys("model.path_points=false") == default
+    # the gripper's own sphere fit: its own keys when on, the old keys off
+    assert not set(path_keys("+model.path_hand_protrusion=0.01").values()) & set(default.values())
+    assert path_keys("+model.path_hand_protrusion=0") == default
     assert path_keys("planner.max_joint_step=0.1") == default
     # models without path channels have no path tasks, and train reads no path artifact
     assert path_keys("model=vgg16_fcn") == {} and path_keys("model.path_channels=false") == {}

@@ -191,53 +191,59 @@ def test_a_model_keeps_its_colour_in_every_panel_of_the_learning_curve(tmp_path)
 def test_rows_trained_otherwise_pair_with_baselines_trained_alike():
     from pipeline.report import _model_name, find_variant, training_settings
 
-    assert training_settings({"loss": {"alpha": 0.25}, "train": {}}) == ""
-    assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "cosine"}}) == \
-        "loss.alpha=0.5, lr cosine"
+    def settings(config: dict, **kwargs) -> str:  # a run of this project's schedule (the rest as in config)
+        return training_settings({**config, "train": {"lr_schedule": "cosine", **config.get("train", {})}}, **kwargs)
+
+    # the rate's schedule against the project's (conf/config.yaml: cosine since session 31); a run made before
+    # the key had the constant rate
+    assert training_settings({"loss": {"alpha": 0.25}, "train": {"lr_schedule": "cosine"}}) == ""
+    assert training_settings({"loss": {"alpha": 0.25}, "train": {}}) == "lr constant"
+    assert training_settings({"loss": {"alpha": 0.5}, "train": {"lr_schedule": "constant"}}) == \
+        "loss.alpha=0.5, lr constant"
     # an experiment that sets its own alpha (tabletop_3dnet: 0.5) is named only where a run differs from it
-    assert training_settings({"name": "tabletop_3dnet", "loss": {"alpha": 0.5}, "train": {}}) == ""
-    assert training_settings({"name": "tabletop_3dnet", "loss": {"alpha": 0.25}, "train": {}}) == "loss.alpha=0.25"
-    assert training_settings({"name": "tabletop_mugs", "loss": {"alpha": 0.5}, "train": {}}) == "loss.alpha=0.5"
-    assert training_settings({"train": {"ema_decay": 0.999}}) == "weight average 0.999"
-    assert training_settings({"train": {"reason_weight": 0.1}}) == "reason loss 0.1"
-    assert training_settings({"train": {"weight_decay": 0.0005},
-                              "corpus": {"name": "mugs_bowls", "instances_per_class": 200}}) == \
+    assert settings({"name": "tabletop_3dnet", "loss": {"alpha": 0.5}}) == ""
+    assert settings({"name": "tabletop_3dnet", "loss": {"alpha": 0.25}}) == "loss.alpha=0.25"
+    assert settings({"name": "tabletop_mugs", "loss": {"alpha": 0.5}}) == "loss.alpha=0.5"
+    assert settings({"train": {"ema_decay": 0.999}}) == "weight average 0.999"
+    assert settings({"train": {"reason_weight": 0.1}}) == "reason loss 0.1"
+    assert settings({"train": {"weight_decay": 0.0005},
+                     "corpus": {"name": "mugs_bowls", "instances_per_class": 200}}) == \
         "weight decay 0.0005, 200 instances a class"
     # each corpus's own default count is no difference (clutter33, tabletop_3dnet's corpus, has 20 a class)
-    assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 20}}) == ""
-    assert training_settings({"corpus": {"name": "clutter33", "instances_per_class": 50}}) == "50 instances a class"
+    assert settings({"corpus": {"name": "clutter33", "instances_per_class": 20}}) == ""
+    assert settings({"corpus": {"name": "clutter33", "instances_per_class": 50}}) == "50 instances a class"
     # the Kinect model's sensor size against conf/noise/kinect.yaml's (640 px); a run made before the option ran
     # the model on the image itself
-    assert training_settings({"noise": {"name": "kinect", "sensor_width_px": 640}}) == ""
-    assert training_settings({"noise": {"name": "kinect", "sensor_width_px": 0}}) == "Kinect at the image's size"
-    assert training_settings({"noise": {"name": "kinect"}}) == "Kinect at the image's size"
-    assert training_settings({"noise": {"name": "kinect", "sensor_width_px": 1280}}) == "Kinect sensor 1280 px wide"
-    assert training_settings({"noise": {"name": "dexnet"}}) == ""
+    assert settings({"noise": {"name": "kinect", "sensor_width_px": 640}}) == ""
+    assert settings({"noise": {"name": "kinect", "sensor_width_px": 0}}) == "Kinect at the image's size"
+    assert settings({"noise": {"name": "kinect"}}) == "Kinect at the image's size"
+    assert settings({"noise": {"name": "kinect", "sensor_width_px": 1280}}) == "Kinect sensor 1280 px wide"
+    assert settings({"noise": {"name": "dexnet"}}) == ""
     # a context dropout rate other than the model file's (fcn_pixel: 0.5); off is the network's name's business
-    assert training_settings({"model": {"name": "fcn_pixel", "context_dropout": 0.5}}) == ""
-    assert training_settings({"model": {"name": "fcn_pixel", "context_dropout": 0.75}}) == "context dropout 0.75"
-    assert training_settings({"model": {"name": "fcn_pixel", "context_dropout": 0.0}}) == ""
+    assert settings({"model": {"name": "fcn_pixel", "context_dropout": 0.5}}) == ""
+    assert settings({"model": {"name": "fcn_pixel", "context_dropout": 0.75}}) == "context dropout 0.75"
+    assert settings({"model": {"name": "fcn_pixel", "context_dropout": 0.0}}) == ""
     # the head's widths against the model's own yaml (fcn_pixel: 16 context channels, 64 hidden)
-    assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 16, "pixel_hidden": 64}}) == ""
-    assert training_settings({"model": {"name": "fcn_pixel", "context_channels": 64, "pixel_hidden": 64}}) == \
+    assert settings({"model": {"name": "fcn_pixel", "context_channels": 16, "pixel_hidden": 64}}) == ""
+    assert settings({"model": {"name": "fcn_pixel", "context_channels": 64, "pixel_hidden": 64}}) == \
         "context channels 64"
     # the path channels' settings, where the model reads them, against the default model's yaml (fcn_pixel:
     # path_clearance true) or else PathChannelParams' defaults; the per-pixel twin (pixel_mlp) alike
     path = {"name": "fcn_pixel", "ik_channels": True, "path_channels": True}
-    assert training_settings({"model": {**path, "path_samples": 32, "path_footprint": "none", "path_clearance": True}}) == ""
-    assert training_settings({"model": {**path, "name": "pixel_mlp", "path_samples": 32, "path_clearance": True}}) == ""
-    assert training_settings({"model": {**path, "path_samples": 16, "path_clearance": False}}) == \
+    assert settings({"model": {**path, "path_samples": 32, "path_footprint": "none", "path_clearance": True}}) == ""
+    assert settings({"model": {**path, "name": "pixel_mlp", "path_samples": 32, "path_clearance": True}}) == ""
+    assert settings({"model": {**path, "path_samples": 16, "path_clearance": False}}) == \
         "path samples 16, path clearance false"
     # a run made before session 27 (no path_samples in its config) read 8 samples
-    assert training_settings({"model": {**path, "path_clearance": True}}) == "path samples 8"
+    assert settings({"model": {**path, "path_clearance": True}}) == "path samples 8"
     now = {**path, "path_samples": 32, "path_clearance": True}
-    assert training_settings({"model": {**now, "path_footprint": "arm"}}) == "path footprint arm"
-    assert training_settings({"model": {**now, "path_hole_window": 9}}) == "path hole window 9"
-    assert training_settings({"model": {**now, "path_points": True}}) == "path points true"
+    assert settings({"model": {**now, "path_footprint": "arm"}}) == "path footprint arm"
+    assert settings({"model": {**now, "path_hole_window": 9}}) == "path hole window 9"
+    assert settings({"model": {**now, "path_points": True}}) == "path points true"
     # a run made before the keys (sessions 14-16) read 8 samples and no clearance
-    assert training_settings({"model": path}) == "path samples 8, path clearance false"
-    assert training_settings({"model": {**path, "path_channels": False, "path_samples": 32}}) == ""
-    assert training_settings({"model": {**path, "path_samples": 8, "path_clearance": True}}, path=False) == ""
+    assert settings({"model": path}) == "path samples 8, path clearance false"
+    assert settings({"model": {**path, "path_channels": False, "path_samples": 32}}) == ""
+    assert settings({"model": {**path, "path_samples": 8, "path_clearance": True}}, path=False) == ""
     default_blind = {**_variant_row("blind", 0.86, 0.9), "training": ""}
     alpha_blind = {**_variant_row("blind", 0.88, 0.8), "training": "loss.alpha=0.5"}
     wide_blind = {**_variant_row("blind", 0.87, 0.8), "training": "", "width": 0.5}

@@ -334,3 +334,29 @@ def test_empty_cases():
     # Objects seen but no valid grasp (too big for the hand).
     box = trimesh.creation.box((0.2, 0.2, 0.2))
     assert_empty(propose_grasps(make_scene([(box, (0.0, 0.0, 0.1))]), camera, GraspParams(), seed=0))
+
+
+def test_the_probe_screen_gives_every_probes_verdict():
+    """_hand_collides with hand_probe_screen (its probes cast first, the rest only where none meets) says what
+    casting every probe says, on random hand poses around a cylinder: some meet it through the screen, some only
+    through the other probes, some not at all."""
+    from components.grasps.hand import hand_probe_screen, hand_probe_segments
+    from components.grasps.raycast import MeshRaycaster
+    from components.grasps.sampler import _hand_collides
+    from scipy.spatial.transform import Rotation
+
+    params = GraspParams()
+    starts, ends = hand_probe_segments(params)
+    screen = hand_probe_screen(params)
+    assert 0 < screen.sum() < len(screen)
+    rng = np.random.default_rng(3)
+    frames = np.tile(np.eye(4), (400, 1, 1))
+    frames[:, :3, :3] = Rotation.random(400, random_state=rng).as_matrix()
+    frames[:, :3, 3] = rng.uniform(-0.12, 0.12, (400, 3))
+    caster = MeshRaycaster(cylinder())
+    with caster.kept():
+        every = _hand_collides(frames, caster, starts, ends)
+        screened = _hand_collides(frames, caster, starts, ends, screen)
+        through_screen = _hand_collides(frames, caster, starts[screen], ends[screen])
+    np.testing.assert_array_equal(screened, every)
+    assert through_screen.any() and (every & ~through_screen).any() and (~every).any()

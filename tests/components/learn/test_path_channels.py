@@ -252,3 +252,15 @@ def test_the_gripper_links_can_have_a_tighter_sphere_fit_of_their_own(robot):
     assert (~tight_arm).sum() > (~arm).sum()  # more, smaller spheres on the hand and fingers
     assert tight.radii[torch.as_tensor(~tight_arm)].max() <= robot.radii[torch.as_tensor(~arm)].max()
     assert tight.gripper_mask.sum() == (~tight_arm).sum()
+
+
+def test_the_path_settings_name_the_gripper_fit_they_read():
+    """PathChannelParams.hand_protrusion: 0 keeps the checker's fit (no hand_params), else a fit at that protrusion
+    on a grid fine enough for it; out of range is refused."""
+    from components.learn.path_params import PathChannelParams
+
+    assert PathChannelParams().hand_fit() is None
+    fit = PathChannelParams(hand_protrusion=0.008).hand_fit()
+    assert fit.protrusion == pytest.approx(0.008) and fit.sphere_spacing == pytest.approx(0.0032)
+    with pytest.raises(ValueError, match="hand_protrusion"):
+        PathChannelParams(hand_protrusion=-0.01)
