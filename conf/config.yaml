@@ -62,10 +62,11 @@ train:
   # tabletop_3dnet are unchanged within their spread (docs/experiments.md, session 9).
   weight_decay: 0.003
   # The rate annealed to 0 over the epochs (cosine) since session 31; constant before. Level with constant at
-  # 300-1,200 scenes (varied_tabletop 600 / 1,200: 95.4 / 96.0 against 95.5 / 96.0; tabletop_mugs 300 96.7; the
-  # main job 96.5 / 99.6 / 91.6 against 96.6 / 99.8 / 91.9), and at 2,400 scenes it removes the last epoch's
-  # drift (varied_tabletop full 96.4 against 95.2, its per-pixel twin 96.4 against 91.9 / 94.2; docs/experiments.md,
-  # sessions 30-31). `train.lr_schedule=constant`: the runs before.
+  # 300-1,200 scenes over replicates (varied_tabletop 94.3 / 95.5 / 95.8 at 300 / 600 / 1,200 both ways;
+  # tabletop_mugs 300 96.5 against 96.6; the main job 96.5 / 99.6 / 91.6 against 96.6 / 99.8 / 91.9) with a smaller
+  # spread between replicates, the baselines' too; at 2,400 scenes it removes the last epoch's drift (varied_tabletop
+  # full 96.4 against 95.2, its per-pixel twin 96.4 against 91.9 / 94.2; docs/experiments.md, sessions 30-31).
+  # `train.lr_schedule=constant`: the runs before.
   lr_schedule: cosine
 
 evaluate:
