@@ -52,8 +52,7 @@ def main() -> None:
     robots: dict = {}  # one DepthRobot per sphere fit
 
     def fit(protrusion):
-        return None if protrusion is None else FastParams(protrusion=float(protrusion),  # a grid fine enough for it
-                                                          sphere_spacing=min(0.004, float(protrusion) / 2.5))
+        return None if protrusion is None else FastParams.fit_to(protrusion)
 
     def robot_for(scene, protrusion):
         if protrusion not in robots:

@@ -22,6 +22,11 @@ class FastParams:
     # exact there (the open gripper straddles the object: ~70% of poses go to FCL anyway, the spheres cost more)
 
     @classmethod
+    def fit_to(cls, protrusion: float) -> "FastParams":
+        """The sphere fit at `protrusion` metres, on a verification grid fine enough for it (at most 0.4 of it)."""
+        return cls(protrusion=float(protrusion), sphere_spacing=min(0.004, float(protrusion) / 2.5))
+
+    @classmethod
     def from_dict(cls, values: dict | None) -> "FastParams":
         params = params_from_dict(cls, values, "collision")
         if (min(params.protrusion, params.sphere_spacing, params.sdf_spacing, params.sample_edge) <= 0 or params.margin < 0

@@ -44,10 +44,16 @@ def box_probe_segments(lo: np.ndarray, hi: np.ndarray, spacing: float) -> tuple[
     return np.concatenate(starts), np.concatenate(ends)
 
 
+def _hand_box_probes(params: GraspParams):
+    """(box name, lo, hi, starts, ends) per hand box, in hand_boxes' order: the one order of the probes."""
+    for name, (lo, hi) in hand_boxes(params).items():
+        yield (name, lo, hi, *box_probe_segments(lo, hi, params.collision_spacing))
+
+
 def hand_probe_segments(params: GraspParams) -> tuple[np.ndarray, np.ndarray]:
     """Probe segments through all hand boxes: (starts [S, 3], ends [S, 3]) in the TCP frame."""
-    parts = [box_probe_segments(lo, hi, params.collision_spacing) for lo, hi in hand_boxes(params).values()]
-    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+    parts = list(_hand_box_probes(params))
+    return np.concatenate([p[3] for p in parts]), np.concatenate([p[4] for p in parts])
 
 
 def hand_probe_screen(params: GraspParams) -> np.ndarray:
@@ -55,10 +61,8 @@ def hand_probe_screen(params: GraspParams) -> np.ndarray:
     rest are cast only for the hands none of them meets (the verdict is the same: any probe). They are each
     finger's segments along the approach axis and the palm's segments on its face toward the fingers: on the
     main job's scenes 12 of 144 probes, meeting 98.5% of the colliding hands (benchmarks/grasp_probe_screen.py)."""
-    boxes = hand_boxes(params)
     screen = []
-    for name, (lo, hi) in boxes.items():
-        starts, ends = box_probe_segments(lo, hi, params.collision_spacing)
+    for name, lo, hi, starts, ends in _hand_box_probes(params):
         if name == "palm":  # across the palm's face toward the fingers (z = its top)
             screen.append((starts[:, 2] == hi[2]) & (ends[:, 2] == hi[2]) & (starts[:, 1] != ends[:, 1]))
         else:  # along the approach axis

@@ -52,13 +52,12 @@ class PathChannelParams:
             raise ValueError(f"path channels: footprint must be one of {', '.join(FOOTPRINT_MODES)}, got {self.footprint!r}")
 
     def hand_fit(self):
-        """The FastParams of the gripper links' own sphere fit (DepthRobot's hand_params), None at 0: a grid fine
-        enough for the protrusion."""
+        """The FastParams of the gripper links' own sphere fit (DepthRobot's hand_params), None at 0."""
         if not self.hand_protrusion:
             return None
         from components.collision.fast_params import FastParams
 
-        return FastParams(protrusion=float(self.hand_protrusion), sphere_spacing=min(0.004, self.hand_protrusion / 2.5))
+        return FastParams.fit_to(self.hand_protrusion)
 
     @property
     def n_points(self) -> int:
