@@ -86,12 +86,17 @@ class KeptIntersector:
             self._intersector = None  # the only reference: the scene goes inside the lock
 
 
-def contains(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    """[n] bool: points strictly inside the closed mesh (trimesh's ray test), serialised."""
+def contains(mesh: trimesh.Trimesh, points: np.ndarray, kept: KeptIntersector | None = None) -> np.ndarray:
+    """[n] bool: points strictly inside the closed mesh (trimesh's ray test), serialised. `kept`: the mesh's
+    kept scene (else one is built for this query and released)."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(points) == 0 or len(mesh.faces) == 0:
         return np.zeros(len(points), dtype=bool)
-    return _query(mesh, lambda intersector: np.asarray(intersector.contains_points(points), dtype=bool))
+
+    def query(intersector):
+        return np.asarray(intersector.contains_points(points), dtype=bool)
+
+    return kept.query(query) if kept is not None else _query(mesh, query)
 
 
 def first_hit_faces(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, max_rays: int,

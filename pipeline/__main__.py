@@ -19,7 +19,7 @@ from pipeline.layout import build_tasks
 from pipeline.schema import plain_config
 from pipeline.engine.store import Store, StoreError
 from pipeline.sweep import ROW_STATUS
-from pipeline.validate import ConfigError, validate_config, validate_robot
+from pipeline.validate import ConfigError, validate_config, validate_environment, validate_robot
 
 log = logging.getLogger("pipeline")
 
@@ -38,12 +38,14 @@ def prepare(config: dict, run_dir: Path) -> PreparedRun:
     """Validate (before the store is touched) and build the run's tasks."""
     from pipeline.stages import REGISTRY_REF  # registers the stages
 
-    validate_config(config, robot=False)
+    validate_config(config, robot=False, environment=False)
     store_cfg = config["store"]
     store = Store(store_cfg["root"], store_cfg.get("storage_options") or {})
     tasks = cut_at(build_tasks(config), config.get("until"))
     if bool(store_cfg.get("audit", False)) or not all_cached(store, tasks):
-        validate_robot(config)  # before the store is touched; needless (and ~4 s) when nothing computes
+        # before the store is touched; needless (~4 s and ~1.2 s) when nothing computes
+        validate_environment(config)
+        validate_robot(config)
     store.prepare(clean_tmp_after_s=store_cfg.get("clean_tmp_after_s", 3600))
     executor = config["executor"]
     runtime = Runtime(store_root=str(store.root), device=str(config["device"]), log_dir=str(run_dir / "logs"),

@@ -90,11 +90,16 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
     if name not in ("exact", "fast"):
         raise ValueError(f"collision={name!r} is not one of exact, fast")
     def build():
+        from components.collision.objects import ObjectFrame
+
         geometry = scene_geometry(scene)
-        meshes = geometry.obstacle_parts() + geometry.object_meshes_world()  # tabletop, box: one part, the mesh
+        obstacle = geometry.obstacle_parts()  # tabletop, box: one part, the mesh
+        meshes = obstacle + geometry.object_meshes_world()
         model = robot_model(scene, device)
-        if name == "exact":
-            return RobotCollisionChecker(model, meshes)
+        if name == "exact":  # the objects' BVHs in their own frames: built once per process and corpus object
+            frames = [None] * len(obstacle) + [ObjectFrame(o.vertices, o.faces, o.world_from_object)
+                                               for o in geometry.objects]
+            return RobotCollisionChecker(model, meshes, object_frames=frames)
         # in front of the scene's exact checker, built once (prune has usually built it already)
         return FastCollisionChecker(model, meshes, FastParams.from_dict(collision),
                                     exact=collision_checker(scene, device, {"name": "exact"}))
@@ -191,7 +196,7 @@ def ik_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
                         "rotation_tolerance": ik_params.rotation_tolerance})
 
 
-@register("prune", "3", reads=(), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS, dims={"*": PROPOSAL})
+@register("prune", "4", reads=(), inputs=("scene", "grasps"), imports=_LABEL_IMPORTS, dims={"*": PROPOSAL})
 def prune_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:
     """The open gripper at each grasp pose against the scene, by the exact checker: what `collision`
     says does not change it (the fast checker prunes with the exact one), so its key holds no setting.
@@ -271,7 +276,7 @@ def _checker_labels(name: str, planner: dict, checker, q_start, ik_q, ik_ok, pru
             {"max_joint_step": float(snap.max_joint_step)})
 
 
-@register("plan_check", "3", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
+@register("plan_check", "4", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
           optional_inputs={"prune": _planner_reads("prune"), "render": _planner_reads("render")},
           imports=_LABEL_IMPORTS, key_params=_label_params(("collision", "ik")),
           dims={"q": ("proposal", "joint"), "*": PROPOSAL})

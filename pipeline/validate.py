@@ -34,9 +34,10 @@ def _check_device(key: str, device, local: bool) -> None:
             raise ConfigError(f"{key}={device!r}: this machine has {count} CUDA device(s), cuda:0 ... cuda:{count - 1}")
 
 
-def validate_config(config: dict, robot: bool = True) -> None:
+def validate_config(config: dict, robot: bool = True, environment: bool = True) -> None:
     """robot=False leaves out `validate_robot` (it imports torch and trimesh and loads every collision
-    mesh, ~4 s): a run whose every artifact is cached never reads the robot, and calls it only when
+    mesh, ~4 s), environment=False `validate_environment` (it builds the environment, which imports trimesh
+    and fcl, ~1.2 s): a run whose every artifact is cached never reads either, and calls them only when
     something computes."""
     for path in ("scene.n_objects", "scene.n_train", "scene.n_test", "camera.width", "camera.height",
                  "train.max_epochs", "train.batch_size"):
@@ -64,7 +65,8 @@ def validate_config(config: dict, robot: bool = True) -> None:
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
     _validate_noise(config)
     _validate_model(config)
-    _validate_environment(config)
+    if environment:
+        validate_environment(config)
     _validate_store(config)
     _validate_executor(config)
     if robot:
@@ -98,7 +100,7 @@ def _validate_model(config: dict) -> None:
         raise ConfigError(f"model.blank_depth={select(config, 'model')['blank_depth']!r}: must be true or false")
 
 
-def _validate_environment(config: dict) -> None:
+def validate_environment(config: dict) -> None:
     """Every environment (each part of a mixed one) builds from its config: the environments' from_dict
     checks name the `environment.<key>` and its value; here they fail before any task runs."""
     from components.world.environment import make_environment

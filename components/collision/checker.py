@@ -129,7 +129,10 @@ class RobotCollisionChecker:
     stats_type = CheckStats
 
     def __init__(self, model: RobotModel, environment_meshes: list[trimesh.Trimesh], self_collision_samples: int = 3000,
-                 self_collision_seed: int = 0, fk_chunk: int = 16384):
+                 self_collision_seed: int = 0, fk_chunk: int = 16384, object_frames: list | None = None):
+        """environment_meshes: world frame. object_frames: None, or one entry per mesh, None or the mesh in its own
+        frame (objects.ObjectFrame): FCL then checks against the object's BVH built in that frame (once per
+        process and object) and posed, instead of a BVH of the world-frame mesh built for this checker."""
         self.model = model
         self.fk_chunk = fk_chunk
         self.links = list(model.collision_links)  # arm and gripper links, the order of every [.., L, ..] axis
@@ -137,11 +140,18 @@ class RobotCollisionChecker:
         self.geometry = robot_link_geometry(model)
         self.gripper_ids = [self.link_index[name] for name in model.gripper_links]
 
-        self.environment = [m for m in environment_meshes if len(m.faces) > 0]
-        self.env_objects = [fcl.CollisionObject(fcl_bvh(m), fcl.Transform()) for m in self.environment]
+        if object_frames is not None and len(object_frames) != len(environment_meshes):
+            raise ValueError(f"object_frames: {len(object_frames)} entries for {len(environment_meshes)} meshes")
+        frames = list(object_frames) if object_frames is not None else [None] * len(environment_meshes)
+        kept = [i for i, m in enumerate(environment_meshes) if len(m.faces) > 0]
+        self.environment = [environment_meshes[i] for i in kept]
+        self.env_frames = [frames[i] for i in kept]  # the distance field reads the objects' own frames too
+        self.env_objects = [frames[i].collision_object() if frames[i] is not None
+                            else fcl.CollisionObject(fcl_bvh(environment_meshes[i]), fcl.Transform()) for i in kept]
         self.env_lo = np.array([m.bounds[0] for m in self.environment]).reshape(-1, 3)  # [E, 3]
         self.env_hi = np.array([m.bounds[1] for m in self.environment]).reshape(-1, 3)
-        self.env_closed = [bool(m.is_watertight) for m in self.environment]
+        self.env_closed = [f.model.closed if f is not None else bool(m.is_watertight)
+                           for m, f in zip(self.environment, self.env_frames)]
         self.request = fcl.CollisionRequest()
 
         self.self_pairs: SelfCollisionPairs = compute_self_collision_pairs(
@@ -202,12 +212,14 @@ class RobotCollisionChecker:
         """[N, K, 3] -> [N] bool: any point strictly inside a closed environment mesh."""
         flat = points.reshape(-1, 3)
         inside = np.zeros(len(flat), dtype=bool)
-        for mesh, closed, lo, hi in zip(self.environment, self.env_closed, self.env_lo, self.env_hi):
+        for mesh, frame, closed, lo, hi in zip(self.environment, self.env_frames, self.env_closed, self.env_lo,
+                                               self.env_hi):
             if not closed:
                 continue
             near = np.nonzero(np.all((flat >= lo) & (flat <= hi), axis=1) & ~inside)[0]
             if near.size:
-                inside[near] = contains(mesh, flat[near])
+                inside[near] = contains(mesh, flat[near]) if frame is None else \
+                    contains(frame.model.mesh, frame.to_object(flat[near]), frame.model.intersector)
         return inside.reshape(points.shape[:2]).any(axis=1)
 
     def narrow_first_collisions(self, poses: np.ndarray, link_ids: list[int], group: np.ndarray, first: np.ndarray,

@@ -159,15 +159,19 @@ def dense_samples(mesh: trimesh.Trimesh, eps: float) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _mesh_lower_bound(mesh: trimesh.Trimesh, axes: Axes, params: SDFParams) -> np.ndarray:
+def _mesh_lower_bound(mesh: trimesh.Trimesh, axes: Axes, params: SDFParams, frame=None) -> np.ndarray:
+    """lb of one mesh (world frame) at the grid's nodes. frame: None, or the mesh in its own frame
+    (objects.ObjectFrame): its surface samples, inside test and shape tests are then the object's, built once per
+    process (the nodes taken into its frame), instead of this scene's world-frame copy's."""
     from scipy.spatial import cKDTree
 
-    closed = bool(mesh.is_watertight)
+    model = frame.model if frame is not None else None
+    closed = model.closed if model is not None else bool(mesh.is_watertight)  # the same faces: the same edges
     if closed:
         solid = orthogonal_boxes(mesh)
         if solid is not None:
             return _orthogonal_lower_bound(solid, axes)
-        if mesh.is_convex:
+        if model.convex if model is not None else mesh.is_convex:
             return _convex_lower_bound(mesh, axes)
     lo, hi = mesh.bounds
     out = _box_distance(axes, lo, hi)
@@ -180,16 +184,18 @@ def _mesh_lower_bound(mesh: trimesh.Trimesh, axes: Axes, params: SDFParams) -> n
     nodes = np.stack(np.meshgrid(*sub_axes, indexing="ij"), axis=-1).reshape(-1, 3)
     box = out[sub].reshape(-1)
     eps = params.sample_edge
-    # An unbalanced, uncompacted tree: twice as fast to build and to query on these surface samples; leaves of
-    # 64 samples: another 18% (the nearest distance is exact whatever the leaf size: the same bytes).
-    d, _ = cKDTree(dense_samples(mesh, eps), leafsize=64, balanced_tree=False,
-                   compact_nodes=False).query(nodes, distance_upper_bound=params.band + eps)
+    if model is None:
+        tree = cKDTree(dense_samples(mesh, eps), leafsize=64, balanced_tree=False, compact_nodes=False)
+        inside_mesh, kept, query_nodes = mesh, None, nodes
+    else:
+        tree, inside_mesh, kept, query_nodes = model.surface_tree(eps), model.mesh, model.intersector, frame.to_object(nodes)
+    d, _ = tree.query(query_nodes, distance_upper_bound=params.band + eps)
     value = np.maximum(np.where(np.isfinite(d), d, params.band + eps) - eps, box)  # none that close: >= band
     if closed:
         inside_box = np.nonzero(box == 0.0)[0]
         if inside_box.size:
             inside = np.zeros(len(nodes), dtype=bool)
-            inside[inside_box] = contains(mesh, nodes[inside_box])
+            inside[inside_box] = contains(inside_mesh, query_nodes[inside_box], kept)
             depth = _box_depth(sub_axes, lo, hi).reshape(-1)
             value = np.where(inside, -np.minimum(d, np.maximum(depth, 0.0)), value)
     out[sub] = value.reshape(tuple(len(a) for a in sub_axes))
@@ -216,9 +222,16 @@ class SceneDistanceField:
         self._strides = torch.as_tensor([self.shape[1] * self.shape[2], self.shape[2], 1], device=self.device)
 
     @classmethod
-    def from_meshes(cls, meshes: list[trimesh.Trimesh], params: SDFParams | None = None, device="cpu") -> "SceneDistanceField":
+    def from_meshes(cls, meshes: list[trimesh.Trimesh], params: SDFParams | None = None, device="cpu",
+                    frames: list | None = None) -> "SceneDistanceField":
+        """meshes: world frame; frames: None, or one entry per mesh, None or the mesh in its own frame
+        (objects.ObjectFrame), whose surface samples are then kept per process (_mesh_lower_bound)."""
         params = params or SDFParams()
-        meshes = [m for m in meshes if len(m.faces) > 0]
+        if frames is not None and len(frames) != len(meshes):
+            raise ValueError(f"frames: {len(frames)} entries for {len(meshes)} meshes")
+        frames = [None] * len(meshes) if frames is None else list(frames)
+        kept = [i for i, m in enumerate(meshes) if len(m.faces) > 0]
+        meshes, frames = [meshes[i] for i in kept], [frames[i] for i in kept]
         if not meshes:
             lo = hi = np.zeros(3)
             values = np.full((1, 1, 1), np.inf)
@@ -229,8 +242,8 @@ class SceneDistanceField:
         shape = np.ceil((env_hi + params.pad - origin) / params.spacing).astype(int) + 1
         axes = tuple(origin[i] + params.spacing * np.arange(shape[i]) for i in range(3))
         values = np.full(tuple(shape), np.inf)
-        for mesh in meshes:
-            np.minimum(values, _mesh_lower_bound(mesh, axes, params), out=values)
+        for mesh, frame in zip(meshes, frames):
+            np.minimum(values, _mesh_lower_bound(mesh, axes, params, frame), out=values)
         return cls(values, origin, params.spacing, env_lo, env_hi, device)
 
     def lower_bound(self, points: torch.Tensor) -> torch.Tensor:

@@ -51,7 +51,10 @@ from components.learn.path_params import FOOTPRINT_MODES, PathChannelParams  # n
 # half-widths (pixels) of the min-pooled depth images the footprint gap reads: a sphere reads the first one at
 # least as wide as its projected radius (conservative: never narrower than the sphere)
 FOOTPRINT_HALF_WIDTHS = (0, 1, 2, 3, 4, 6, 8, 11, 16, 23, 32, 45, 64)
-PATH_CHUNK_CONFIGS = 256  # path configurations a chunk: [256, S] tensors of ~290 spheres, ~300 kB each
+# path configurations a chunk: [1024, S] tensors of ~290 spheres, ~1.2 MB each. Chunks are a speed setting only (every
+# value is a sphere's own or an exact minimum): 1024 runs the main job's path tasks in 0.155 s against 0.18 at 256, fewer
+# launches of the same ops; 2048 gains no more (docs/benchmarks.md, session 32)
+PATH_CHUNK_CONFIGS = 1024
 # Bounds that skip lookups (the same values, fewer of them): metres and pixels left to float32 rounding where a
 # bound decides that a ball's spheres all have their value clipped; the balls' largest reach (metres); the pooled
 # depth levels the gap bound reads (the nearest return within at most 23 pixels of a ball's anchor)
@@ -253,7 +256,7 @@ def path_channel_values(depth: np.ndarray, camera, robot, q_start, uv, q, ok,
             pooled = _min_pooled_depth(image)  # once per image, shared by every chunk
             # the spheres that read their footprint: all, or the arm's only (the hand's read their centre)
             wide = (torch.ones_like(robot.gripper_mask) if params.footprint == "all" else ~robot.gripper_mask)[None]
-        # proposals in chunks: the [chunk K, S] tensors stay in cache (S is ~290 spheres for the Panda)
+        # proposals in chunks: the [chunk K, S] tensors stay small (S is ~290 spheres for the Panda)
         chunk = max(1, PATH_CHUNK_CONFIGS // params.samples)
 
         def chunk_centers(lo: int):  # [c K, S, 3] world centres of the spheres along the chunk's paths

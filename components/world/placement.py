@@ -84,11 +84,10 @@ class PlacedObject:
     def bvh(self) -> fcl.BVHModel:
         """The mesh's FCL model, built on first use: placement asks for it only where bounding discs overlap
         or an obstacle is near (~15 ms a mug mesh, most of a tabletop scene's sampling before)."""
-        if self._bvh is None:
-            self._bvh = fcl.BVHModel()
-            self._bvh.beginModel(len(self.vertices), len(self.faces))
-            self._bvh.addSubModel(self.vertices.astype(np.float64), self.faces.astype(np.int64))
-            self._bvh.endModel()
+        if self._bvh is None:  # the object's own BVH, kept per process across scenes (components/collision/objects)
+            from components.collision.objects import ObjectFrame
+
+            self._bvh = ObjectFrame(self.vertices, self.faces, np.eye(4)).model.bvh
         return self._bvh
 
     def collision_object(self, world_from_object: np.ndarray) -> fcl.CollisionObject:

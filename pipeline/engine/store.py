@@ -302,6 +302,7 @@ class LocalFiles:
 
     def __init__(self, root: str | os.PathLike):
         self.root = Path(root).expanduser().absolute()
+        self._root_str = str(self.root)
 
     def location(self, *parts: str) -> Path:
         """What the user sees for parts under the root (a Path here)."""
@@ -313,7 +314,9 @@ class LocalFiles:
         (self.root / name).unlink()
 
     def read_bytes(self, rel: str) -> bytes:
-        return (self.root / rel).read_bytes()
+        # plain strings, not pathlib: a cached run's plan reads one zarr.json per task (thousands)
+        with open(os.path.join(self._root_str, rel), "rb") as f:
+            return f.read()
 
     def write_small(self, rel: str, data: bytes) -> None:
         tmp = self.root / f"{rel}.{uuid.uuid4().hex}"
@@ -383,8 +386,8 @@ class LocalFiles:
 
     def missing_arrays(self, stage: str, key: str, names: list[str]) -> list[str]:
         """Arrays of a complete-looking artifact whose metadata is not there (one stat each)."""
-        path = self.root / stage / key
-        return [name for name in names if not (path / name / "zarr.json").is_file()]
+        path = os.path.join(self._root_str, stage, key)  # plain strings: one stat per array of thousands of tasks
+        return [name for name in names if not os.path.isfile(os.path.join(path, name, "zarr.json"))]
 
     def move_aside(self, stage: str, key: str, target: str) -> Path | None:
         final = self.root / stage / key
@@ -684,10 +687,10 @@ class Store:
         that appears under its final name only when complete (see `write`). Altered or truncated chunks
         are not seen here: `problems(full=True)` re-hashes the arrays. An incompatible store format raises
         StoreError, as in `open`."""
-        path = self.path(stage, key)
         raw = self._read_bytes(f"{stage}/{key}/zarr.json")
         if raw is None:
             return None
+        path = self.path(stage, key)
         try:
             meta = json.loads(raw)
             attrs = meta["attributes"] if meta.get("node_type") == "group" and meta.get("zarr_format") == 3 else None

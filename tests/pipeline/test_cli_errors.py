@@ -39,6 +39,8 @@ def _run(tmp_path, *overrides):
     ("noise=kinect noise.sensor_width_px=100", "noise.sensor_width_px: must be 0 or a multiple of camera.width (64), "
                                                "got 100"),
     ("until=enocde", "until: 'enocde' is no stage of this run (its stages: scene, "),
+    # the environment is built (validate_environment) once planning finds something to compute: still before any task
+    ("environment.table.thickness=-0.1", "environment.table.thickness must be positive, got -0.1"),
 ])
 def test_invalid_values_are_named(tmp_path, override, message):
     proc = _run(tmp_path, *override.split())

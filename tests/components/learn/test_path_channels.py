@@ -191,6 +191,20 @@ def _table_and_disc_depth(camera, hand_mid):
     return np.where((disc > 0) & ((depth == 0) | (disc < depth)), disc, depth)
 
 
+def _goals_near_a_table_and_a_disc(robot, seed: int, n: int, params: PathChannelParams) -> tuple:
+    """path_channel_values' arguments for n random goals (the hand's sweep first; ~10% unsolved) before a table and
+    a disc: (depth, camera, robot, q_start, uv, q, ok, params)."""
+    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
+    depth = _table_and_disc_depth(camera, hand_mid)
+    rng = np.random.default_rng(seed)
+    model = robot.model
+    q = np.clip(q_start + rng.uniform(-1.2, 1.2, (n, 7)), model.lower.numpy(), model.upper.numpy()).astype(np.float32)
+    q[0] = q_goal
+    uv = np.stack([rng.integers(0, 64, n), rng.integers(0, 48, n)], axis=1)
+    ok = rng.random(n) < 0.9
+    return depth, camera, robot, q_start, uv, q, ok, params
+
+
 @pytest.mark.parametrize("params", [PathChannelParams(samples=32, clearance=True), PathChannelParams(samples=8),
                                     PathChannelParams(samples=16, clearance=True, footprint="arm")],
                          ids=["default", "no-clearance", "footprint"])
@@ -201,15 +215,9 @@ def test_the_bounds_skip_lookups_but_leave_every_value(robot, params):
     from components.learn.path_channels import GAP_BOUND_LEVELS, _gap_clipped_balls, _min_pooled_depth, _sphere_balls
     from components.learn.path_channels import path_channel_values
 
-    q_start, q_goal, hand_mid, camera = hand_sweep(robot)
-    depth = _table_and_disc_depth(camera, hand_mid)
-    rng = np.random.default_rng(5)
+    args = _goals_near_a_table_and_a_disc(robot, seed=5, n=40, params=params)
+    depth, camera, _, _, _, q, ok, _ = args
     model = robot.model
-    q = np.clip(q_start + rng.uniform(-1.2, 1.2, (40, 7)), model.lower.numpy(), model.upper.numpy()).astype(np.float32)
-    q[0] = q_goal
-    uv = np.stack([rng.integers(0, 64, 40), rng.integers(0, 48, 40)], axis=1)
-    ok = rng.random(40) < 0.9
-    args = (depth, camera, robot, q_start, uv, q, ok, params)
     fast, every = path_channel_values(*args), path_channel_values(*args, bounds=False)
     assert fast.dtype == every.dtype == np.float32 and (np.abs(every) < 1).any()
     np.testing.assert_array_equal(fast, every)
@@ -220,6 +228,21 @@ def test_the_bounds_skip_lookups_but_leave_every_value(robot, params):
     clipped = _gap_clipped_balls(_min_pooled_depth(torch.as_tensor(depth), GAP_BOUND_LEVELS), centers[:, balls.anchor],
                                  balls, world[:3, :3], world[:3, 3], camera, 0.2)
     assert 0 < clipped.float().mean() < 1
+
+
+def test_the_chunk_size_is_a_speed_setting_only(robot, monkeypatch):
+    """Proposals go through the path channels in chunks of PATH_CHUNK_CONFIGS configurations: one proposal a chunk,
+    a few, or all at once give the same channels bit for bit (the bounds switch themselves off per chunk)."""
+    import components.learn.path_channels as path_module
+
+    args = _goals_near_a_table_and_a_disc(robot, seed=11, n=30, params=PathChannelParams(samples=32, clearance=True))
+    values = {}
+    for configs in (32, 160, 4096):
+        monkeypatch.setattr(path_module, "PATH_CHUNK_CONFIGS", configs)
+        values[configs] = path_module.path_channel_values(*args)
+    assert (np.abs(values[32]) < 1).any()
+    np.testing.assert_array_equal(values[32], values[160])
+    np.testing.assert_array_equal(values[32], values[4096])
 
 
 def test_the_balls_hold_their_spheres(robot):

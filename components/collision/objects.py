@@ -1,0 +1,134 @@
+"""Environment objects in their own frames, their collision structures built once per process.
+
+A scene's objects are corpus instances at a pose (components/world/scene.SceneObject: object-frame vertices and
+world_from_object). What the checkers need of an object's shape - FCL's BVH, whether it is closed or convex, its
+surface samples for the distance field, an embree scene for inside tests - depends on the shape alone, so it is
+built in the object's frame once per process and posed in each scene the object appears in (tabletop_mugs: 100
+objects in 340 scenes; a 2,400-face mug's BVH costs 10-15 ms, its samples' KD-tree ~8 ms). The checkers then
+compute in the object's frame (FCL composes the pose; the distance field takes its nodes into that frame): the
+same geometry, with distances that differ from the world-frame copy's in their last bits."""
+from __future__ import annotations
+
+import hashlib
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import fcl
+import numpy as np
+import trimesh
+
+from components.collision.geometry import fcl_bvh, fcl_transform
+
+
+def mesh_key(vertices: np.ndarray, faces: np.ndarray) -> bytes:
+    """A digest of a mesh's bytes (vertices as float64, faces as int32, and their shapes)."""
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int32)
+    return hashlib.blake2b(np.asarray(vertices.shape + faces.shape, dtype=np.int64).tobytes() + vertices.tobytes()
+                           + faces.tobytes(), digest_size=20).digest()
+
+
+class ObjectModel:
+    """One shape's structures in its own frame, each built on first use: `mesh` (trimesh, unprocessed),
+    `closed`, `convex`, `bvh` (FCL OBBRSS), `intersector` (a kept embree scene) and `surface_tree(eps)` (a
+    KD-tree of its dense surface samples). Read-only once built: FCL's queries do not modify a BVH."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self.mesh = trimesh.Trimesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64),
+                                    process=False)
+        self.lock = threading.Lock()
+        self._bvh = self._closed = self._convex = self._intersector = None
+        self._trees: dict[float, object] = {}
+
+    def _once(self, name: str, build):
+        with self.lock:
+            if getattr(self, name) is None:
+                setattr(self, name, build())
+            return getattr(self, name)
+
+    @property
+    def bvh(self) -> fcl.BVHModel:
+        return self._once("_bvh", lambda: fcl_bvh(self.mesh))
+
+    @property
+    def closed(self) -> bool:
+        return self._once("_closed", lambda: bool(self.mesh.is_watertight))
+
+    @property
+    def convex(self) -> bool:
+        return self._once("_convex", lambda: bool(self.mesh.is_convex))
+
+    @property
+    def intersector(self):
+        from components.embree import KeptIntersector
+
+        return self._once("_intersector", lambda: KeptIntersector(self.mesh))
+
+    def surface_tree(self, eps: float):
+        """cKDTree of sdf.dense_samples(mesh, eps): every surface point within eps of a sample."""
+        from scipy.spatial import cKDTree
+
+        from components.collision.sdf import dense_samples
+
+        with self.lock:
+            tree = self._trees.get(float(eps))
+            if tree is None:
+                # unbalanced, uncompacted, leaves of 64: the fastest to build and query on surface samples
+                tree = self._trees[float(eps)] = cKDTree(dense_samples(self.mesh, eps), leafsize=64,
+                                                         balanced_tree=False, compact_nodes=False)
+            return tree
+
+    def release(self) -> None:
+        if self._intersector is not None:
+            self._intersector.release()
+
+
+class _ObjectModels:
+    """The last `size` ObjectModels, by mesh_key."""
+
+    def __init__(self, size: int):
+        self.size, self.models, self.lock = size, OrderedDict(), threading.Lock()
+
+    def get(self, vertices: np.ndarray, faces: np.ndarray) -> ObjectModel:
+        key = mesh_key(vertices, faces)
+        with self.lock:
+            model = self.models.get(key)
+            if model is None:
+                model = self.models[key] = ObjectModel(vertices, faces)
+                while len(self.models) > self.size:
+                    self.models.popitem(last=False)[1].release()
+            else:
+                self.models.move_to_end(key)
+            return model
+
+    def clear(self) -> None:
+        with self.lock:
+            for model in self.models.values():
+                model.release()
+            self.models.clear()
+
+
+OBJECT_MODELS = _ObjectModels(512)  # per process: a corpus's objects (tabletop_mugs: 100) with room to spare
+
+
+@dataclass(frozen=True)
+class ObjectFrame:
+    """An environment mesh in its own frame: vertices [V, 3] and faces [F, 3] there, and world_from_object [4, 4]
+    (the world-frame mesh is these vertices posed)."""
+
+    vertices: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
+    world_from_object: np.ndarray = field(repr=False)
+
+    @property
+    def model(self) -> ObjectModel:
+        return OBJECT_MODELS.get(self.vertices, self.faces)
+
+    def collision_object(self) -> fcl.CollisionObject:
+        return fcl.CollisionObject(self.model.bvh, fcl_transform(np.asarray(self.world_from_object, dtype=np.float64)))
+
+    def to_object(self, points: np.ndarray) -> np.ndarray:
+        """[N, 3] world -> [N, 3] object frame: R^T (x - t), row vectors."""
+        pose = np.asarray(self.world_from_object, dtype=np.float64)
+        return (np.asarray(points, dtype=np.float64) - pose[:3, 3]) @ pose[:3, :3]
