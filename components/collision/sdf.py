@@ -90,11 +90,12 @@ class OrthogonalSolid:
     hi: np.ndarray
 
 
-def orthogonal_boxes(mesh: trimesh.Trimesh, max_cells: int = 20000) -> OrthogonalSolid | None:
+def orthogonal_boxes(mesh: trimesh.Trimesh, max_cells: int = 20000, closed: bool | None = None) -> OrthogonalSolid | None:
     """The mesh as boxes if it is a closed orthogonal solid, else None. Every cell between consecutive
     distinct vertex coordinates is wholly inside or outside (faces lie on those planes), so one generic
-    point per cell decides it; the union's volume is checked against the mesh's."""
-    if not mesh.is_watertight or len(mesh.faces) == 0:
+    point per cell decides it; the union's volume is checked against the mesh's. closed: the mesh's
+    is_watertight where the caller knows it already."""
+    if not (mesh.is_watertight if closed is None else closed) or len(mesh.faces) == 0:
         return None
     if not (np.abs(np.asarray(mesh.face_normals)).max(axis=1) > 1 - 1e-9).all():
         return None
@@ -168,7 +169,7 @@ def _mesh_lower_bound(mesh: trimesh.Trimesh, axes: Axes, params: SDFParams, fram
     model = frame.model if frame is not None else None
     closed = model.closed if model is not None else bool(mesh.is_watertight)  # the same faces: the same edges
     if closed:
-        solid = orthogonal_boxes(mesh)
+        solid = orthogonal_boxes(mesh, closed=closed)
         if solid is not None:
             return _orthogonal_lower_bound(solid, axes)
         if model.convex if model is not None else mesh.is_convex:
