@@ -1,7 +1,8 @@
 """What a worker process builds once and reuses across its tasks, in one place.
 
 Robot models (URDF parse and kinematic chain), collision checkers of the last few scenes (prune and plan_check
-of one scene share one: its distance field and sphere fits are the expensive part), and per-robot tables
+of one scene share one: its distance field and sphere fits are the expensive part), the corpus objects' collision
+structures in their own frames (components/collision/objects.py: one per object, posed in every scene), and per-robot tables
 (sphere fits, self-collision pairs, joint-space pair distance tables). Each kind is a bounded, thread-safe
 `Memo` of the process's `RESOURCES`; the tables are also kept on disk (components/disk_cache.py), so a new
 worker loads them instead of computing them. Nothing here is an artifact: `RESOURCES.clear()` only costs time.
@@ -18,10 +19,11 @@ from typing import Any, Callable, Hashable
 
 
 class Memo:
-    """key -> value, kept per process, the least recently used dropped beyond `max_items` (None: unbounded)."""
+    """key -> value, kept per process, the least recently used dropped beyond `max_items` (None: unbounded).
+    on_drop: called with each value the memo drops (evicted or cleared), to release what it holds."""
 
-    def __init__(self, kind: str, max_items: int | None = None):
-        self.kind, self.max_items = kind, max_items
+    def __init__(self, kind: str, max_items: int | None = None, on_drop: Callable[[Any], None] | None = None):
+        self.kind, self.max_items, self.on_drop = kind, max_items, on_drop
         self._items: OrderedDict[Hashable, Any] = OrderedDict()
         self._lock = threading.RLock()  # re-entrant: a build may ask the same memo for another key
 
@@ -37,8 +39,12 @@ class Memo:
             self._items[key] = value
             self._items.move_to_end(key)
             while self.max_items is not None and len(self._items) > self.max_items:
-                self._items.popitem(last=False)
+                self._drop(self._items.popitem(last=False)[1])
         return value
+
+    def _drop(self, value: Any) -> None:
+        if self.on_drop is not None:
+            self.on_drop(value)
 
     def get_or_build(self, key: Hashable, build: Callable[[], Any]) -> Any:
         """The value of `key`, built now if absent. The build runs outside the lock (a build may take the locks
@@ -70,6 +76,8 @@ class Memo:
 
     def clear(self) -> None:
         with self._lock:
+            for value in self._items.values():
+                self._drop(value)
             self._items.clear()
 
 
@@ -82,10 +90,10 @@ class WorkerResources:
         self._lock = threading.Lock()
         self._local = threading.local()
 
-    def memo(self, kind: str, max_items: int | None = None) -> Memo:
+    def memo(self, kind: str, max_items: int | None = None, on_drop: Callable[[Any], None] | None = None) -> Memo:
         with self._lock:
             if kind not in self._memos:
-                self._memos[kind] = Memo(kind, max_items)
+                self._memos[kind] = Memo(kind, max_items, on_drop)
             return self._memos[kind]
 
     def per_thread(self, kind: str, max_items: int | None = None) -> Memo:

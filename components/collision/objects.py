@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import threading
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import fcl
@@ -80,36 +79,20 @@ class ObjectModel:
             return tree
 
     def release(self) -> None:
+        """Drop the kept embree scene (inside embree's lock); the rest goes with the object."""
         if self._intersector is not None:
             self._intersector.release()
 
 
-class _ObjectModels:
-    """The last `size` ObjectModels, by mesh_key."""
-
-    def __init__(self, size: int):
-        self.size, self.models, self.lock = size, OrderedDict(), threading.Lock()
-
-    def get(self, vertices: np.ndarray, faces: np.ndarray) -> ObjectModel:
-        key = mesh_key(vertices, faces)
-        with self.lock:
-            model = self.models.get(key)
-            if model is None:
-                model = self.models[key] = ObjectModel(vertices, faces)
-                while len(self.models) > self.size:
-                    self.models.popitem(last=False)[1].release()
-            else:
-                self.models.move_to_end(key)
-            return model
-
-    def clear(self) -> None:
-        with self.lock:
-            for model in self.models.values():
-                model.release()
-            self.models.clear()
+OBJECT_MODELS_KEPT = 512  # per process: a corpus's objects (tabletop_mugs: 100) with room to spare
 
 
-OBJECT_MODELS = _ObjectModels(512)  # per process: a corpus's objects (tabletop_mugs: 100) with room to spare
+def object_model(vertices: np.ndarray, faces: np.ndarray) -> ObjectModel:
+    """The shape's ObjectModel, built once per process (components.resources: kind "object-models", by mesh_key)."""
+    from components.resources import RESOURCES
+
+    memo = RESOURCES.memo("object-models", OBJECT_MODELS_KEPT, on_drop=ObjectModel.release)
+    return memo.get_or_build(mesh_key(vertices, faces), lambda: ObjectModel(vertices, faces))
 
 
 @dataclass(frozen=True)
@@ -123,7 +106,7 @@ class ObjectFrame:
 
     @property
     def model(self) -> ObjectModel:
-        return OBJECT_MODELS.get(self.vertices, self.faces)
+        return object_model(self.vertices, self.faces)
 
     def collision_object(self) -> fcl.CollisionObject:
         return fcl.CollisionObject(self.model.bvh, fcl_transform(np.asarray(self.world_from_object, dtype=np.float64)))

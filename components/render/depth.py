@@ -34,6 +34,23 @@ def projection_matrix(camera: Camera, near: float, far: float, pixel_offset: tup
     ])
 
 
+OBJ_HEADER = "# https://github.com/mikedh/trimesh"  # what trimesh's OBJ export writes first
+
+
+def obj_text(mesh: trimesh.Trimesh) -> str:
+    """The mesh as the OBJ text trimesh's export writes without normals, colours or texture (`v` lines with 8
+    decimals, 1-based `f` lines, trimesh's header and object name), character for character, ~3x faster: trimesh
+    formats numpy scalars one by one, this formats Python floats (the same '%.8f' / '{:.8f}' rounding)."""
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    lines = ["v " + (("%.8f %.8f %.8f\nv " * len(vertices)) % tuple(vertices.ravel().tolist()))[:-3]]
+    if len(faces):
+        lines.append("f " + (("%d %d %d\nf " * len(faces)) % tuple((faces + 1).ravel().tolist()))[:-3])
+    if "name" in mesh.metadata:
+        lines.insert(0, "\no {}".format(mesh.metadata["name"]))
+    return "\n".join([OBJ_HEADER, "\n".join(lines), "\n"])
+
+
 def render_depths_pybullet(scene: SceneGeometry, cameras: list[Camera], near: float = 0.05,
                            far: float = 4.0) -> list[np.ndarray]:
     """TinyRenderer in a private DIRECT client: one depth image [H, W] float32 per camera, 0 where nothing is hit.
@@ -49,7 +66,8 @@ def render_depths_pybullet(scene: SceneGeometry, cameras: list[Camera], near: fl
             for i, mesh in enumerate(meshes):
                 # Meshes go through .obj files: createVisualShape's inline vertex arrays are size-capped.
                 path = os.path.join(tmp, f"mesh{i}.obj")
-                mesh.export(path, file_type="obj", include_normals=False, include_color=False, include_texture=False)
+                with open(path, "w", encoding="utf-8", newline="") as f:
+                    f.write(obj_text(mesh))
                 shape = pybullet.createVisualShape(pybullet.GEOM_MESH, fileName=path, physicsClientId=client)
                 pybullet.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=client)
             for camera in cameras:

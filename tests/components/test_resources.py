@@ -61,3 +61,15 @@ def test_checker_counters_are_per_thread():
     thread.start()
     thread.join()
     assert counts == {"fresh": 0, "set": 7} and checker.stats.fcl_calls == 3
+
+
+def test_a_memo_hands_what_it_drops_to_on_drop():
+    """Values evicted beyond max_items, and those a clear() drops, go to on_drop (the object models release their
+    embree scenes there), each once; values still kept do not."""
+    dropped = []
+    memo = Memo("test-drops", max_items=2, on_drop=dropped.append)
+    for key in "abc":
+        memo.get_or_build(key, lambda key=key: key.upper())
+    assert dropped == ["A"] and "b" in memo and "c" in memo
+    memo.clear()
+    assert sorted(dropped) == ["A", "B", "C"] and len(memo) == 0

@@ -7,7 +7,7 @@ import torch
 import trimesh
 
 from components.collision.checker import RobotCollisionChecker
-from components.collision.objects import OBJECT_MODELS, ObjectFrame
+from components.collision.objects import OBJECT_MODELS_KEPT, ObjectFrame
 from components.collision.sdf import SceneDistanceField, SDFParams
 from components.corpus.procedural import mug_arrays
 from components.robot.model import RobotModel, RobotSpec
@@ -44,7 +44,9 @@ def test_an_object_is_built_once_per_mesh_whatever_its_pose():
     moved = vertices.copy()
     moved[0, 0] += 1e-6  # a different mesh, however close: its own structures
     assert ObjectFrame(moved, faces, np.eye(4)).model is not a.model
-    assert len(OBJECT_MODELS.models) <= OBJECT_MODELS.size
+    from components.resources import RESOURCES
+
+    assert 3 <= RESOURCES.sizes()["object-models"] <= OBJECT_MODELS_KEPT
 
 
 def test_a_posed_object_checks_as_its_world_frame_copy(model):

@@ -64,3 +64,20 @@ def test_several_cameras_of_one_scene_render_as_each_alone(backend):
     for image, alone in zip(together, (render_depth(scene, c, backend) for c in cameras)):
         assert image.dtype == np.float32 and np.array_equal(image, alone)
     assert together[1].shape == (192, 256)
+
+
+def test_obj_text_is_trimesh_obj_export_character_for_character(tmp_path):
+    """The render stage writes the scene's meshes for pybullet with obj_text: the very bytes trimesh's OBJ export
+    writes (so the depth images are those of trimesh's files), for a posed mug, a box and a named mesh."""
+    from components.corpus.procedural import mug_arrays
+    from components.render.depth import obj_text
+
+    mug = trimesh.Trimesh(*mug_arrays("mug/obj-text"), process=False)
+    mug.apply_transform(trimesh.transformations.random_rotation_matrix(np.random.default_rng(2).random(3)))
+    mug.apply_translation([0.5, -0.2, 0.01])
+    named = trimesh.creation.icosphere(subdivisions=1)
+    named.metadata["name"] = "ball"
+    for i, mesh in enumerate([mug, trimesh.creation.box((0.8, 1.0, 0.05)), named]):
+        path = tmp_path / f"{i}.obj"
+        mesh.export(path, file_type="obj", include_normals=False, include_color=False, include_texture=False)
+        assert obj_text(mesh).encode("utf-8") == path.read_bytes()
