@@ -90,19 +90,18 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
     if name not in ("exact", "fast"):
         raise ValueError(f"collision={name!r} is not one of exact, fast")
     def build():
-        from components.collision.objects import ObjectFrame
-
-        geometry = scene_geometry(scene)
-        obstacle = geometry.obstacle_parts()  # tabletop, box: one part, the mesh
-        meshes = obstacle + geometry.object_meshes_world()
         model = robot_model(scene, device)
         if name == "exact":  # the objects' BVHs in their own frames: built once per process and corpus object
+            from components.collision.objects import ObjectFrame
+
+            geometry = scene_geometry(scene)
+            obstacle = geometry.obstacle_parts()  # tabletop, box: one part, the mesh
             frames = [None] * len(obstacle) + [ObjectFrame(o.vertices, o.faces, o.world_from_object)
                                                for o in geometry.objects]
-            return RobotCollisionChecker(model, meshes, object_frames=frames)
-        # in front of the scene's exact checker, built once (prune has usually built it already)
-        return FastCollisionChecker(model, meshes, FastParams.from_dict(collision),
-                                    exact=collision_checker(scene, device, {"name": "exact"}))
+            return RobotCollisionChecker(model, obstacle + geometry.object_meshes_world(), object_frames=frames)
+        # in front of the scene's exact checker, built once (prune has usually built it already), on its meshes
+        exact = collision_checker(scene, device, {"name": "exact"})
+        return FastCollisionChecker(model, exact.environment, FastParams.from_dict(collision), exact=exact)
 
     return RESOURCES.memo("collision-checkers", 4).get_or_build((scene.key, str(device), canonical_json(collision)),
                                                                 build)
