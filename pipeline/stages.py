@@ -96,8 +96,8 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
 
             geometry = scene_geometry(scene)
             obstacle = geometry.obstacle_parts()  # tabletop, box: one part, the mesh
-            frames = [None] * len(obstacle) + [ObjectFrame(o.vertices, o.faces, o.world_from_object)
-                                               for o in geometry.objects]
+            objects = [ObjectFrame(o.vertices, o.faces, o.world_from_object) for o in geometry.objects]
+            frames = [None] * len(obstacle) + [f if f.rigid else None for f in objects]  # else the posed copy's
             return RobotCollisionChecker(model, obstacle + geometry.object_meshes_world(), object_frames=frames)
         # in front of the scene's exact checker, built once (prune has usually built it already), on its meshes
         exact = collision_checker(scene, device, {"name": "exact"})

@@ -65,6 +65,7 @@ def validate_config(config: dict, robot: bool = True, environment: bool = True) 
             raise ConfigError(f"{path}={value!r}: must be in (0, 180) degrees")
     _validate_noise(config)
     _validate_model(config)
+    _check_environment_shape(config)  # what planning reads; building it waits (validate_environment)
     if environment:
         validate_environment(config)
     _validate_store(config)
@@ -98,6 +99,19 @@ def _validate_model(config: dict) -> None:
         raise ConfigError(f"model / train / loss: {err}") from None
     if not isinstance(select(config, "model").get("blank_depth", False), bool):
         raise ConfigError(f"model.blank_depth={select(config, 'model')['blank_depth']!r}: must be true or false")
+
+
+def _check_environment_shape(config: dict) -> None:
+    """The environment is a mapping, and a mixed one's parts are mappings: the run's planning reads their names
+    before the environment is built (validate_environment)."""
+    environment = select(config, "environment")
+    if not isinstance(environment, dict):
+        raise ConfigError(f"environment={environment!r}: must be a mapping")
+    parts = environment.get("parts")
+    if isinstance(parts, dict):
+        for name, part in parts.items():
+            if not isinstance(part, dict):
+                raise ConfigError(f"environment.parts.{name}={part!r}: must be a mapping")
 
 
 def validate_environment(config: dict) -> None:

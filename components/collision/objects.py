@@ -84,7 +84,9 @@ class ObjectModel:
             self._intersector.release()
 
 
-OBJECT_MODELS_KEPT = 512  # per process: a corpus's objects (tabletop_mugs: 100) with room to spare
+# per process: a corpus's objects (tabletop_mugs: 100) with room to spare; ~2 MB each for a procedural mug (its
+# surface samples' KD-tree most of it), so at most ~0.5 GB a worker
+OBJECT_MODELS_KEPT = 256
 
 
 def object_model(vertices: np.ndarray, faces: np.ndarray) -> ObjectModel:
@@ -107,6 +109,14 @@ class ObjectFrame:
     @property
     def model(self) -> ObjectModel:
         return object_model(self.vertices, self.faces)
+
+    @property
+    def rigid(self) -> bool:
+        """Whether the pose is a rotation and a translation (what FCL's transform and to_object assume)."""
+        pose = np.asarray(self.world_from_object, dtype=np.float64)
+        rot = pose[:3, :3]
+        return (pose.shape == (4, 4) and np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-12)
+                and np.allclose(rot.T @ rot, np.eye(3), rtol=0, atol=1e-9) and np.linalg.det(rot) > 0)
 
     def collision_object(self) -> fcl.CollisionObject:
         return fcl.CollisionObject(self.model.bvh, fcl_transform(np.asarray(self.world_from_object, dtype=np.float64)))

@@ -43,9 +43,8 @@ def obj_text(mesh: trimesh.Trimesh) -> str:
     formats numpy scalars one by one, this formats Python floats (the same '%.8f' / '{:.8f}' rounding)."""
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
-    lines = ["v " + (("%.8f %.8f %.8f\nv " * len(vertices)) % tuple(vertices.ravel().tolist()))[:-3]]
-    if len(faces):
-        lines.append("f " + (("%d %d %d\nf " * len(faces)) % tuple((faces + 1).ravel().tolist()))[:-3])
+    lines = ["v " + (("%.8f %.8f %.8f\nv " * len(vertices)) % tuple(vertices.ravel().tolist()))[:-3],
+             "f " + (("%d %d %d\nf " * len(faces)) % tuple((faces + 1).ravel().tolist()))[:-3]]  # "f " if none
     if "name" in mesh.metadata:
         lines.insert(0, "\no {}".format(mesh.metadata["name"]))
     return "\n".join([OBJ_HEADER, "\n".join(lines), "\n"])

@@ -294,6 +294,17 @@ class _DirectReader:
         return np.frombuffer(bytearray(raw), dtype.newbyteorder("<")).reshape(shape).astype(dtype, copy=False)
 
 
+def _is_file(path: str) -> bool:
+    """Path.is_file on a string: False where nothing (or no folder) is there; other errors (a permission
+    problem) are raised, not read as a missing array."""
+    import stat
+
+    try:
+        return stat.S_ISREG(os.stat(path).st_mode)
+    except (FileNotFoundError, NotADirectoryError):
+        return False
+
+
 class LocalFiles:
     """A store in a local folder. An artifact is written into a dot-named temp folder beside its final name
     and renamed into place: atomic on one POSIX filesystem."""
@@ -387,7 +398,7 @@ class LocalFiles:
     def missing_arrays(self, stage: str, key: str, names: list[str]) -> list[str]:
         """Arrays of a complete-looking artifact whose metadata is not there (one stat each)."""
         path = os.path.join(self._root_str, stage, key)  # plain strings: one stat per array of thousands of tasks
-        return [name for name in names if not os.path.isfile(os.path.join(path, name, "zarr.json"))]
+        return [name for name in names if not _is_file(os.path.join(path, name, "zarr.json"))]
 
     def move_aside(self, stage: str, key: str, target: str) -> Path | None:
         final = self.root / stage / key

@@ -41,6 +41,7 @@ def _run(tmp_path, *overrides):
     ("until=enocde", "until: 'enocde' is no stage of this run (its stages: scene, "),
     # the environment is built (validate_environment) once planning finds something to compute: still before any task
     ("environment.table.thickness=-0.1", "environment.table.thickness must be positive, got -0.1"),
+    ("environment=mixed +environment.parts.extra=5", "environment.parts.extra=5: must be a mapping"),  # before planning
 ])
 def test_invalid_values_are_named(tmp_path, override, message):
     proc = _run(tmp_path, *override.split())

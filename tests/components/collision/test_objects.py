@@ -41,6 +41,8 @@ def test_an_object_is_built_once_per_mesh_whatever_its_pose():
     other = ObjectFrame(*mug_arrays("mug/objects-test-b"), np.eye(4))
     assert a.model is b.model and a.model is not other.model
     assert a.model.bvh is b.model.bvh and a.model.closed
+    assert a.rigid and not ObjectFrame(vertices, faces, np.diag([2.0, 1.0, 1.0, 1.0])).rigid
+    assert not ObjectFrame(vertices, faces, np.diag([1.0, 1.0, -1.0, 1.0])).rigid  # a mirror
     moved = vertices.copy()
     moved[0, 0] += 1e-6  # a different mesh, however close: its own structures
     assert ObjectFrame(moved, faces, np.eye(4)).model is not a.model
