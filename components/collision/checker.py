@@ -38,6 +38,7 @@ import torch
 import trimesh
 
 from components.collision.geometry import aabbs_overlap, collide, fcl_bvh, fcl_transform, robot_link_geometry, world_aabbs
+from components.collision.objects import nonempty_with_frames
 from components.collision.self_collision import SelfCollisionPairs, compute_self_collision_pairs
 from components.embree import contains
 from components.robot.model import RobotModel
@@ -140,14 +141,10 @@ class RobotCollisionChecker:
         self.geometry = robot_link_geometry(model)
         self.gripper_ids = [self.link_index[name] for name in model.gripper_links]
 
-        if object_frames is not None and len(object_frames) != len(environment_meshes):
-            raise ValueError(f"object_frames: {len(object_frames)} entries for {len(environment_meshes)} meshes")
-        frames = list(object_frames) if object_frames is not None else [None] * len(environment_meshes)
-        kept = [i for i, m in enumerate(environment_meshes) if len(m.faces) > 0]
-        self.environment = [environment_meshes[i] for i in kept]
-        self.env_frames = [frames[i] for i in kept]  # the distance field reads the objects' own frames too
-        self.env_objects = [frames[i].collision_object() if frames[i] is not None
-                            else fcl.CollisionObject(fcl_bvh(environment_meshes[i]), fcl.Transform()) for i in kept]
+        # the distance field reads the objects' own frames too (env_frames)
+        self.environment, self.env_frames = nonempty_with_frames(environment_meshes, object_frames)
+        self.env_objects = [f.collision_object() if f is not None else fcl.CollisionObject(fcl_bvh(m), fcl.Transform())
+                            for m, f in zip(self.environment, self.env_frames)]
         self.env_lo = np.array([m.bounds[0] for m in self.environment]).reshape(-1, 3)  # [E, 3]
         self.env_hi = np.array([m.bounds[1] for m in self.environment]).reshape(-1, 3)
         self.env_closed = [f.model.closed if f is not None else bool(m.is_watertight)

@@ -102,7 +102,7 @@ class FastCollisionChecker:
         self.field = SceneDistanceField.from_meshes(
             self.exact.environment, SDFParams(self.params.sdf_spacing, self.params.sdf_pad, self.params.sdf_band,
                                               self.params.sample_edge), device=device,
-            frames=getattr(self.exact, "env_frames", None))
+            frames=self.exact.env_frames)
         # Each hull as a 26-DOP (support planes along the 26 directions of {-1, 0, 1}^3): the DOP contains
         # the hull, so max_k (n_k . x - h_k) is a lower bound of the signed distance from x to the hull.
         directions = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=np.float64) - 1

@@ -9,6 +9,7 @@ compute in the object's frame (FCL composes the pose; the distance field takes i
 same geometry, with distances that differ from the world-frame copy's in their last bits."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import threading
 from dataclasses import dataclass, field
@@ -97,6 +98,15 @@ def object_model(vertices: np.ndarray, faces: np.ndarray) -> ObjectModel:
     return memo.get_or_build(mesh_key(vertices, faces), lambda: ObjectModel(vertices, faces))
 
 
+def nonempty_with_frames(meshes: list, frames: list | None) -> tuple[list, list]:
+    """(meshes, frames) without the meshes that have no faces; frames: None (every mesh in the world frame) or one
+    entry per mesh (None or its ObjectFrame), kept aligned with the meshes."""
+    if frames is not None and len(frames) != len(meshes):
+        raise ValueError(f"frames: {len(frames)} entries for {len(meshes)} meshes")
+    kept = [i for i, m in enumerate(meshes) if len(m.faces) > 0]
+    return [meshes[i] for i in kept], [None if frames is None else frames[i] for i in kept]
+
+
 @dataclass(frozen=True)
 class ObjectFrame:
     """An environment mesh in its own frame: vertices [V, 3] and faces [F, 3] there, and world_from_object [4, 4]
@@ -106,7 +116,7 @@ class ObjectFrame:
     faces: np.ndarray = field(repr=False)
     world_from_object: np.ndarray = field(repr=False)
 
-    @property
+    @functools.cached_property  # one digest of the mesh per frame (a frozen dataclass's __dict__ takes it)
     def model(self) -> ObjectModel:
         return object_model(self.vertices, self.faces)
 

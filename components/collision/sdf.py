@@ -228,11 +228,9 @@ class SceneDistanceField:
         """meshes: world frame; frames: None, or one entry per mesh, None or the mesh in its own frame
         (objects.ObjectFrame), whose surface samples are then kept per process (_mesh_lower_bound)."""
         params = params or SDFParams()
-        if frames is not None and len(frames) != len(meshes):
-            raise ValueError(f"frames: {len(frames)} entries for {len(meshes)} meshes")
-        frames = [None] * len(meshes) if frames is None else list(frames)
-        kept = [i for i, m in enumerate(meshes) if len(m.faces) > 0]
-        meshes, frames = [meshes[i] for i in kept], [frames[i] for i in kept]
+        from components.collision.objects import nonempty_with_frames
+
+        meshes, frames = nonempty_with_frames(meshes, frames)
         if not meshes:
             lo = hi = np.zeros(3)
             values = np.full((1, 1, 1), np.inf)

@@ -85,9 +85,9 @@ class PlacedObject:
         """The mesh's FCL model, built on first use: placement asks for it only where bounding discs overlap
         or an obstacle is near (~15 ms a mug mesh, most of a tabletop scene's sampling before)."""
         if self._bvh is None:  # the object's own BVH, kept per process across scenes (components/collision/objects)
-            from components.collision.objects import ObjectFrame
+            from components.collision.objects import object_model
 
-            self._bvh = ObjectFrame(self.vertices, self.faces, np.eye(4)).model.bvh
+            self._bvh = object_model(self.vertices, self.faces).bvh
         return self._bvh
 
     def collision_object(self, world_from_object: np.ndarray) -> fcl.CollisionObject:

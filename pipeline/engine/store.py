@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import tempfile
 import threading
 import time
@@ -297,8 +298,6 @@ class _DirectReader:
 def _is_file(path: str) -> bool:
     """Path.is_file on a string: False where nothing (or no folder) is there; other errors (a permission
     problem) are raised, not read as a missing array."""
-    import stat
-
     try:
         return stat.S_ISREG(os.stat(path).st_mode)
     except (FileNotFoundError, NotADirectoryError):
