@@ -275,7 +275,7 @@ def _checker_labels(name: str, planner: dict, checker, q_start, ik_q, ik_ok, pru
             {"max_joint_step": float(snap.max_joint_step)})
 
 
-@register("plan_check", "4", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
+@register("plan_check", "5", reads=("planner", "collision", "ik"), inputs=("scene", "grasps", "ik"),
           optional_inputs={"prune": _planner_reads("prune"), "render": _planner_reads("render")},
           imports=_LABEL_IMPORTS, key_params=_label_params(("collision", "ik")),
           dims={"q": ("proposal", "joint"), "*": PROPOSAL})
@@ -319,7 +319,7 @@ def plan_check_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput
     return StageOutput(arrays, attrs)
 
 
-@register("reference", "2", reads=("planner", "ik"), inputs=("scene", "grasps", "ik"),
+@register("reference", "3", reads=("planner", "ik"), inputs=("scene", "grasps", "ik"),
           groups=("val", "test"), imports=_LABEL_IMPORTS, key_params=_label_params(("ik",)),
           dims={"*": PROPOSAL})
 def reference_stage(params: dict, inputs: dict, ctx: RunContext) -> StageOutput:

@@ -19,9 +19,12 @@ max(c0 - t delta, c1 - (1 - t) delta) >= (c0 + c1 - delta) / 2, so the segment i
 c0 + c1 > delta + 2 margin. For a pair, delta is the distal link's motion relative to the proximal one:
 the same sums over the joints between the two links only, and the chord in the proximal link's frame.
 Lower bounds, cheapest first: the link's bounding sphere against the distance field, the pair's bounding
-spheres and joint-space tables (FastCollisionChecker); the link's own spheres; then the exact hull
-distances (FCL), first at a few anchor waypoints per path and item, carried to the item's other waypoints
-by d(w) >= d(a) - max_v |T_w v - T_a v| (the distance between two sets changes by at most the largest
+spheres and joint-space tables (FastCollisionChecker); the link's own spheres; then exact distances (FCL:
+a link's surface against the environment's triangles, and between two links their hulls' support gap along
+GJK's witness direction, geometry.hull_pair_distances; GJK's own Convex distance can exceed the true one, by
+centimetres between two hulls, and is no bound), first at a few anchor waypoints per path and item, carried
+to the item's other waypoints by d(w) >= d(a) - max_v |T_w v - T_a v| (the distance between two sets
+changes by at most the largest
 displacement of a point; over a convex hull that is at a vertex), then at the ends still unproven.
 A segment not proven is bisected, its halves tested with half the motion; after `sphere_depth` levels
 the exact distances take over, up to `max_depth` levels. A configuration found touching on the way
@@ -29,7 +32,9 @@ marks the path in collision between two waypoints; a segment still unproven at `
 unproven. Either way the snap planner labels it a path collision: "reachable" holds in continuous time.
 
 A link that starts outside every closed mesh (the discrete check tests containment at the waypoints) and
-keeps a positive distance to every surface along a segment cannot enter one, so surface distances suffice.
+keeps a positive distance to every surface along a segment cannot enter one, so surface distances suffice;
+where a link's box overlaps an object's, the solids are tested first (an object wholly inside the link, which
+the surfaces' distance does not see, counts as touching there, as at the waypoints).
 """
 from __future__ import annotations
 
@@ -40,7 +45,7 @@ import fcl
 import numpy as np
 import torch
 
-from components.collision.geometry import collide, fcl_transform
+from components.collision.geometry import collide, fcl_transform, hull_pair_distances
 
 PROVEN, BETWEEN_WAYPOINTS, UNPROVEN = 1, 2, 3  # the plan_check artifact's `continuous` codes (0: not a free path)
 
@@ -201,30 +206,40 @@ class SegmentCertifier:
             poses = exact.link_poses(torch.as_tensor(q_u, device=self.model.device, dtype=self.model.dtype))
         out, touching = np.empty(len(q_u)), np.zeros(len(q_u), dtype=bool)
         gaps, order = self._env_box_gaps(poses, kind_u, entity_u)
-        for i in range(len(q_u)):
-            if kind_u[i] == 0:
-                link = int(entity_u[i])
-                obj = exact.geometry[link].fcl_object
-                obj.setTransform(fcl_transform(poses[i, link]))
-                best = np.inf
-                for e in order[i]:
-                    if gaps[i, e] >= best:
-                        break
-                    env = exact.env_objects[e]
-                    d = fcl.distance(obj, env, request, fcl.DistanceResult())
-                    if d <= 0 and collide(obj, env, exact.request):
-                        touching[i] = True
-                        break
-                    best = min(best, d)
-            else:
-                a, b = int(self.pair_a[entity_u[i]]), int(self.pair_b[entity_u[i]])
-                oa, ob = exact.geometry[a].fcl_object, exact.geometry[b].fcl_object
-                oa.setTransform(fcl_transform(poses[i, a]))
-                ob.setTransform(fcl_transform(poses[i, b]))
-                best = fcl.distance(oa, ob, request, fcl.DistanceResult())
-                if best <= 0 and collide(oa, ob, exact.request):
+        for i in np.nonzero(kind_u == 0)[0]:  # links against the environment
+            link = int(entity_u[i])
+            geometry = exact.geometry[link]
+            transform = fcl_transform(poses[i, link])
+            surface, solid = geometry.bvh_object, geometry.fcl_object
+            surface.setTransform(transform)
+            solid.setTransform(transform)
+            best = np.inf
+            for e in order[i]:
+                if gaps[i, e] >= best:
+                    break
+                env = exact.env_objects[e]
+                # boxes that overlap: the solids may meet, one inside the other too, which the surfaces'
+                # distance would not see
+                if gaps[i, e] <= 0 and collide(solid, env, exact.request):
                     touching[i] = True
+                    break
+                # the surfaces' distance (exact triangle distances; GJK's Convex one can run over it)
+                d = fcl.distance(surface, env, request, fcl.DistanceResult())
+                if d <= 0 and collide(solid, env, exact.request):
+                    touching[i] = True
+                    break
+                best = min(best, d)
             out[i] = -1.0 if touching[i] else max(best, 0.0)
+        pairs = np.nonzero(kind_u == 1)[0]
+        if pairs.size:  # lower bounds (GJK's own Convex distance can exceed the true one), all pairs at once
+            a, b = self.pair_a[entity_u[pairs]], self.pair_b[entity_u[pairs]]
+            best = hull_pair_distances(exact.geometry, a, b, poses[pairs, a], poses[pairs, b])
+            for k in np.nonzero(best <= 0)[0]:
+                i, ga, gb = pairs[k], exact.geometry[a[k]], exact.geometry[b[k]]
+                ga.fcl_object.setTransform(fcl_transform(poses[i, a[k]]))
+                gb.fcl_object.setTransform(fcl_transform(poses[i, b[k]]))
+                touching[i] = collide(ga.fcl_object, gb.fcl_object, exact.request)
+            out[pairs] = np.where(touching[pairs], -1.0, np.maximum(best, 0.0))
         return out[inverse.reshape(-1)], touching[inverse.reshape(-1)]
 
     def _env_box_gaps(self, poses: np.ndarray, kind: np.ndarray, entity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -27,6 +27,7 @@ import torch
 import trimesh
 
 from components.collision.checker import CheckStats, PathBatch, PerThreadStats, RobotCollisionChecker
+from components.collision.geometry import hull_pair_distances
 from components.collision.sdf import SceneDistanceField, SDFParams
 from components.collision.spheres import fit_link_spheres, link_fit_params
 from components.disk_cache import load_arrays, store_arrays
@@ -36,7 +37,7 @@ from components.resources import RESOURCES
 
 _PAD_RADIUS = -1e3  # padding spheres: always clear
 _TABLES = RESOURCES.memo("pair-tables")  # joint-space self-pair tables, per robot and parameters (and on disk)
-_TABLE_KIND = "pair-tables-v1"
+_TABLE_KIND = "pair-tables-v2"  # v2: lower bounds (geometry.hull_pair_distances), not GJK's Convex distances
 
 
 @dataclass
@@ -122,14 +123,13 @@ class FastCollisionChecker:
 
     # ---- joint-space tables for self pairs whose relative pose depends on one or two joints ---------------
     def _pair_tables(self) -> list[tuple]:
-        """For each checked pair (a, b) whose relative pose depends on at most two arm joints J: the exact
-        hull distance (FCL) on a grid over J's limits, and per joint a bound rho_j on how fast any point of
-        the distal hull moves relative to the proximal link per radian. Then at any q
+        """For each checked pair (a, b) whose relative pose depends on at most two arm joints J: a lower bound
+        of the hull distance (geometry.hull_pair_distances) on a grid over J's limits, and per joint a bound
+        rho_j on how fast any point of the distal hull moves relative to the proximal link per radian. Then at
+        any q
             distance(q) >= table(node) - sum_j rho_j |q_j - node_j|
         (the distance between two sets changes at most by the largest point displacement), so a pair whose
         bound exceeds the margin is proven apart without touching its geometry. Cached in memory and on disk."""
-        import fcl
-
         model, exact = self.model, self.exact
         attach = model._link_attach
         with torch.no_grad():
@@ -166,13 +166,11 @@ class FastCollisionChecker:
                 q[:, joints] = grid
                 with torch.no_grad():
                     poses = exact.link_poses(torch.as_tensor(q, device=model.device, dtype=model.dtype))
-                obj_a, obj_b = exact.geometry[a].fcl_object, exact.geometry[b].fcl_object
-                request, values = fcl.DistanceRequest(), np.empty(len(grid))
-                obj_a.setTransform(fcl.Transform())
-                for i, pose in enumerate(poses):
-                    rel = np.linalg.inv(pose[a]) @ pose[b]
-                    obj_b.setTransform(fcl.Transform(np.ascontiguousarray(rel[:3, :3]), np.ascontiguousarray(rel[:3, 3])))
-                    values[i] = fcl.distance(obj_a, obj_b, request, fcl.DistanceResult())
+                # lower bounds (GJK's own Convex distance can exceed the true one: geometry.hull_pair_distances)
+                n_nodes = len(grid)
+                values = hull_pair_distances(exact.geometry, np.full(n_nodes, a), np.full(n_nodes, b),
+                                             np.broadcast_to(np.eye(4), (n_nodes, 4, 4)),
+                                             np.linalg.inv(poses[:, a]) @ poses[:, b])
                 values = np.maximum(values, 0.0) - 1e-6  # touching or FCL's -1 for overlap: no proof there
                 _TABLES[key] = (values.reshape([len(x) for x in axes]), [x[0] for x in axes],
                                 [x[1] - x[0] for x in axes], rho)

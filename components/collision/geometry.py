@@ -7,6 +7,16 @@ Why Convex and not a BVHModel: a BVH vs BVH test only finds intersecting triangl
 runs GJK per triangle against the solid hull, so an environment triangle lying wholly inside a link
 is found too. The remaining blind spot (a link wholly inside a closed environment mesh) is handled by
 the checker (see RobotCollisionChecker).
+
+Distances are another matter. GJK's distance between two fcl.Convex shapes can exceed the true distance
+(python-fcl 0.7: 4% of the Panda's self pairs at random configurations by more than 1e-6 m, up to 9 cm;
+benchmarks/fcl_distance_accuracy.py), and a Convex against a triangle BVH by up to ~8e-5 m, while the
+continuous-time proof and the self-pair tables need lower bounds. So distances are taken between the
+links' surfaces (each hull also as a triangle BVH: exact triangle-triangle distances) against obstacles,
+and between two links as the hulls' support gap along GJK's witness direction (a lower bound whatever
+the direction), with the surfaces' distance where that gap falls short of GJK's value
+(hull_pair_distances). Surface distances suffice for proofs that start from configurations found free
+by the solid test above: the surfaces must meet before one solid can enter the other.
 """
 from __future__ import annotations
 
@@ -41,23 +51,29 @@ class LinkGeometry:
     hull: trimesh.Trimesh = field(repr=False)  # link frame
     convex: fcl.Convex = field(repr=False)  # the hull's shape (read-only: may be shared between objects)
     fcl_object: fcl.CollisionObject = field(repr=False)  # the shape at a pose (moved by setTransform)
+    bvh: fcl.BVHModel = field(repr=False)  # the hull's triangles (read-only, shared): its surface, for distances
+    bvh_object: fcl.CollisionObject = field(repr=False)  # the triangles at a pose (moved by setTransform)
     link_from_box: np.ndarray = field(repr=False)  # [4, 4] oriented bounding box of the hull
     box_half_extents: np.ndarray = field(repr=False)  # [3]
     probe_point: np.ndarray = field(repr=False)  # [3] a hull vertex, link frame (containment test)
+    hull_vertices: np.ndarray = field(repr=False)  # [V, 3] float64, link frame (support gaps)
 
     @classmethod
     def from_mesh(cls, name: str, mesh: trimesh.Trimesh) -> "LinkGeometry":
         hull = mesh.convex_hull
         obb = hull.bounding_box_oriented
-        convex = fcl_convex(hull)
+        convex, bvh = fcl_convex(hull), fcl_bvh(hull)
         return cls(
             name=name,
             hull=hull,
             convex=convex,
             fcl_object=fcl.CollisionObject(convex, fcl.Transform()),
+            bvh=bvh,
+            bvh_object=fcl.CollisionObject(bvh, fcl.Transform()),
             link_from_box=np.asarray(obb.primitive.transform, dtype=np.float64),
             box_half_extents=np.asarray(obb.primitive.extents, dtype=np.float64) / 2,
             probe_point=np.asarray(hull.vertices[0], dtype=np.float64),
+            hull_vertices=np.ascontiguousarray(hull.vertices, dtype=np.float64),
         )
 
 
@@ -72,7 +88,8 @@ def robot_link_geometry(model) -> list[LinkGeometry]:
     if key not in _LINK_GEOMETRY:
         meshes = model.link_collision_meshes()
         _LINK_GEOMETRY[key] = [LinkGeometry.from_mesh(name, meshes[name]) for name in model.collision_links]
-    return [replace(g, fcl_object=fcl.CollisionObject(g.convex, fcl.Transform())) for g in _LINK_GEOMETRY[key]]
+    return [replace(g, fcl_object=fcl.CollisionObject(g.convex, fcl.Transform()),
+                    bvh_object=fcl.CollisionObject(g.bvh, fcl.Transform())) for g in _LINK_GEOMETRY[key]]
 
 
 def world_aabbs(world_from_link: np.ndarray, links: list[LinkGeometry]) -> tuple[np.ndarray, np.ndarray]:
@@ -101,3 +118,66 @@ def fcl_transform(pose: np.ndarray) -> fcl.Transform:
 def collide(a: fcl.CollisionObject, b: fcl.CollisionObject, request: fcl.CollisionRequest) -> bool:
     """Touching or penetrating (no margin)."""
     return fcl.collide(a, b, request, fcl.CollisionResult()) > 0
+
+
+WITNESS_REQUEST = fcl.DistanceRequest(enable_nearest_points=True)
+_SOLID_REQUEST = fcl.CollisionRequest()
+# A support gap below GJK's distance by more than the larger of these sends the pair to its surfaces' distance
+# (a looser gap is still a lower bound: the share keeps far pairs, which proofs rarely need tight, off the BVHs)
+WITNESS_TRUST = 1e-6  # metres
+WITNESS_TRUST_SHARE = 0.01  # of GJK's distance
+
+
+def hull_pair_distances(geometry: list[LinkGeometry], a: np.ndarray, b: np.ndarray, poses_a: np.ndarray,
+                        poses_b: np.ndarray) -> np.ndarray:
+    """Lower bounds of the distance between link hulls geometry[a[i]] and geometry[b[i]] at world poses
+    poses_a[i], poses_b[i] ([n, 4, 4] float64) -> [n], a value <= 0 where GJK finds them touching (the
+    caller's collide() decides). For any unit n, min over b's vertices of n . v - max over a's of n . v is
+    at most the hulls' distance, and equals it along the nearest points' direction: so GJK's witness
+    direction gives the bound, exact wherever GJK was right. Where the gap falls short of GJK's distance by
+    more than WITNESS_TRUST (GJK's answer doubtful), the hulls' surface distance (triangle BVHs) is used, or
+    0 where the solids touch after all. Computed in a's frame (b at its pose relative to a); moves the
+    links' fcl objects."""
+    a, b = np.asarray(a, dtype=np.int64).reshape(-1), np.asarray(b, dtype=np.int64).reshape(-1)
+    n_rows = len(a)
+    relative = np.linalg.inv(poses_a) @ poses_b  # [n, 4, 4] b in a's frame
+    distance, witness = np.empty(n_rows), np.zeros((n_rows, 3))
+    origin, transforms = fcl.Transform(), []
+    for i in range(n_rows):
+        ga, gb = geometry[a[i]], geometry[b[i]]
+        transform = fcl_transform(relative[i])
+        transforms.append(transform)
+        ga.fcl_object.setTransform(origin)
+        gb.fcl_object.setTransform(transform)
+        result = fcl.DistanceResult()
+        distance[i] = fcl.distance(ga.fcl_object, gb.fcl_object, WITNESS_REQUEST, result)
+        if distance[i] > 0:
+            p, q = result.nearest_points
+            witness[i] = q - p
+    length = np.linalg.norm(witness, axis=1)
+    rows = np.nonzero((distance > 0) & (length > 0))[0]
+    gap = np.full(n_rows, -np.inf)
+    if rows.size:
+        unit = witness[rows] / length[rows, None]  # [k, 3] in a's frame
+        local_b = np.einsum("kji,kj->ki", relative[rows, :3, :3], unit)  # the direction in b's frame
+        reach_a, reach_b = np.empty(len(rows)), np.empty(len(rows))
+        for link in np.unique(a[rows]):
+            sel = a[rows] == link
+            reach_a[sel] = (geometry[link].hull_vertices @ unit[sel].T).max(axis=0)
+        for link in np.unique(b[rows]):
+            sel = b[rows] == link
+            reach_b[sel] = (geometry[link].hull_vertices @ local_b[sel].T).min(axis=0)
+        gap[rows] = reach_b + np.einsum("ki,ki->k", relative[rows, :3, 3], unit) - reach_a
+    out = np.where(distance > 0, np.minimum(gap, distance), distance)
+    trusted = gap >= distance - np.maximum(WITNESS_TRUST, WITNESS_TRUST_SHARE * distance)
+    for i in np.nonzero((distance > 0) & ~trusted)[0]:
+        ga, gb = geometry[a[i]], geometry[b[i]]
+        ga.fcl_object.setTransform(origin)
+        gb.fcl_object.setTransform(transforms[i])
+        if collide(ga.fcl_object, gb.fcl_object, _SOLID_REQUEST):
+            out[i] = 0.0  # touching after all (or one hull inside the other, which surfaces alone would not see)
+            continue
+        ga.bvh_object.setTransform(origin)
+        gb.bvh_object.setTransform(transforms[i])
+        out[i] = max(gap[i], fcl.distance(ga.bvh_object, gb.bvh_object, fcl.DistanceRequest(), fcl.DistanceResult()))
+    return out
