@@ -3,6 +3,7 @@
 The engine knows nothing of robots; the components know nothing of Dask or Zarr; this file is the seam."""
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -80,7 +81,7 @@ def robot_model(scene: ArtifactView, device: str = "cpu"):
 
 def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict | None = None):
     """The checker `collision` names: exact (FCL on the meshes) or fast (spheres + distance field in front
-    of the exact one; identical results). The last few are kept per process: prune and plan_check of
+    of the exact one; identical results). The last few are kept per process and thread: prune and plan_check of
     one scene share one (its distance field and sphere fit are the expensive part)."""
     from components.collision import RobotCollisionChecker
     from components.collision.fast import FastCollisionChecker, FastParams
@@ -103,8 +104,10 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
         exact = collision_checker(scene, device, {"name": "exact"})
         return FastCollisionChecker(model, exact.environment, FastParams.from_dict(collision), exact=exact)
 
-    return RESOURCES.memo("collision-checkers", 4).get_or_build((scene.key, str(device), canonical_json(collision)),
-                                                                build)
+    # per thread too: a checker moves its fcl objects for every test (setTransform, then collide or distance), so
+    # two tasks of one process (executor=threads, e.g. two planners of one scene in a sweep) must not share one
+    return RESOURCES.memo("collision-checkers", 4).get_or_build(
+        (scene.key, str(device), canonical_json(collision), threading.get_ident()), build)
 
 
 # ---------------------------------------------------------------- per-scene stages (registration order = DAG order)

@@ -156,8 +156,7 @@ class RobotCollisionChecker:
         self.self_pair_ids = [(self.link_index[a], self.link_index[b]) for a, b in self.self_pairs.checked]
 
         # The gripper as a rigid body: tcp_link frame -> each gripper link (fingers at finger_opening).
-        with torch.no_grad():
-            poses = model.fk_links(model.q_start)
+        poses = model.start_poses()
         world_from_hand = poses[model.spec.tcp_link][0].double().cpu().numpy()
         hand_from_tcp = model.spec.hand_from_tcp
         tcp_from_hand = np.linalg.inv(hand_from_tcp)
@@ -168,8 +167,8 @@ class RobotCollisionChecker:
 
         self.probe_links_for_paths, self.root_inside_environment = self._containment_plan()
         if self.self_pair_ids:
-            start = self.link_poses(model.q_start[None])
-            hits = [i for i, (a, b) in enumerate(self.self_pair_ids) if self.collide_links(start[0], a, b)]
+            start = self.start_link_poses()
+            hits = [i for i, (a, b) in enumerate(self.self_pair_ids) if self.collide_links(start, a, b)]
             if hits:
                 raise ValueError(f"robot.q_start is in self-collision: {[self.self_pairs.checked[i] for i in hits]}")
 
@@ -186,10 +185,14 @@ class RobotCollisionChecker:
             for other in graph[frontier.pop()] - anchored:
                 anchored.add(other)
                 frontier.append(other)
-        with torch.no_grad():
-            root_pose = self.link_poses(self.model.q_start[None])[0, root]
+        root_pose = self.start_link_poses()[root]
         root_inside = bool(self.inside_environment(self.probe_points(root_pose[None, None], [root]))[0])
         return [i for i in range(len(self.links)) if i not in anchored], root_inside
+
+    def start_link_poses(self) -> np.ndarray:
+        """[L, 4, 4] float64: link_poses at q_start, from the model's once-computed FK there."""
+        poses = self.model.start_poses()
+        return torch.stack([poses[link] for link in self.links], dim=1).double().cpu().numpy()[0]
 
     def link_poses(self, q: torch.Tensor) -> np.ndarray:
         """World poses of all collision links: q [N, dof] -> [N, L, 4, 4] float64."""

@@ -32,9 +32,12 @@ marks the path in collision between two waypoints; a segment still unproven at `
 unproven. Either way the snap planner labels it a path collision: "reachable" holds in continuous time.
 
 A link that starts outside every closed mesh (the discrete check tests containment at the waypoints) and
-keeps a positive distance to every surface along a segment cannot enter one, so surface distances suffice;
-where a link's box overlaps an object's, the solids are tested first (an object wholly inside the link, which
-the surfaces' distance does not see, counts as touching there, as at the waypoints).
+keeps a positive distance to every surface along a segment cannot enter one, so surface distances suffice:
+a segment is proven only as a chain of sub-segments from its free waypoints, along which the surfaces'
+distance stays positive. Where a link's box overlaps an object's, the solids are tested first, so that an
+object wholly inside the link at a configuration on the way counts as touching there (BETWEEN_WAYPOINTS);
+a link wholly inside a closed object there is not seen so, and its segment ends UNPROVEN instead: the same
+label.
 """
 from __future__ import annotations
 
@@ -76,10 +79,8 @@ def motion_bounds(checker) -> np.ndarray:
         # bounds assume revolute joints only
         raise NotImplementedError("planner.continuous: the motion bounds assume revolute arm joints; this robot has "
                                   "a prismatic one (set planner.continuous=false)")
-    with torch.no_grad():
-        _, _, origins = model._joint_frames(model.q_start[None], True)
-        poses = exact.link_poses(model.q_start[None])[0]  # [L, 4, 4]
-    origins = np.stack([o[0].double().cpu().numpy() for o in origins])  # [dof, 3] world, at q_start
+    poses = exact.start_link_poses()  # [L, 4, 4]
+    origins = np.stack(model.start_joint_origins())  # [dof, 3] world, at q_start
     dof = len(origins)
     steps = np.linalg.norm(np.diff(origins, axis=0), axis=1)  # |o_{k+1} - o_k|, constant
     bounds = np.zeros((len(exact.links), dof))

@@ -37,6 +37,7 @@ from components.resources import RESOURCES
 
 _PAD_RADIUS = -1e3  # padding spheres: always clear
 _TABLES = RESOURCES.memo("pair-tables")  # joint-space self-pair tables, per robot and parameters (and on disk)
+_TABLE_TENSORS = RESOURCES.memo("pair-table-tensors", 8)  # the tables on the model's device, per robot and parameters
 _TABLE_KIND = "pair-tables-v2"  # v2: lower bounds (geometry.hull_pair_distances), not GJK's Convex distances
 
 
@@ -123,6 +124,16 @@ class FastCollisionChecker:
 
     # ---- joint-space tables for self pairs whose relative pose depends on one or two joints ---------------
     def _pair_tables(self) -> list[tuple]:
+        """_build_pair_tables once per robot, device and parameters in a process (the tensors are read-only:
+        every checker of a worker shares them)."""
+        model = self.model
+        hulls = hashlib.sha256(b"".join(g.hull_vertices.tobytes() for g in self.exact.geometry)).hexdigest()
+        key = (model.urdf.sha256, hulls, model.spec.finger_opening, tuple(self.links), tuple(self.exact.self_pair_ids),
+               self.params.pair_table_step, model.q_start.cpu().double().numpy().tobytes(), str(model.device),
+               str(model.dtype))
+        return _TABLE_TENSORS.get_or_build(key, self._build_pair_tables)
+
+    def _build_pair_tables(self) -> list[tuple]:
         """For each checked pair (a, b) whose relative pose depends on at most two arm joints J: a lower bound
         of the hull distance (geometry.hull_pair_distances) on a grid over J's limits, and per joint a bound
         rho_j on how fast any point of the distal hull moves relative to the proximal link per radian. Then at
@@ -132,10 +143,8 @@ class FastCollisionChecker:
         bound exceeds the margin is proven apart without touching its geometry. Cached in memory and on disk."""
         model, exact = self.model, self.exact
         attach = model._link_attach
-        with torch.no_grad():
-            _, _, origins = model._joint_frames(model.q_start[None], True)
-            poses0 = exact.link_poses(model.q_start[None])[0]  # [L, 4, 4]
-        origins = [o[0].double().cpu().numpy() for o in origins]  # world joint origins at q_start
+        poses0 = exact.start_link_poses()  # [L, 4, 4]
+        origins = model.start_joint_origins()  # world joint origins at q_start
         tables = []
         for p, (a, b) in enumerate(exact.self_pair_ids):
             if attach[a] > attach[b]:

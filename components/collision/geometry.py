@@ -9,14 +9,17 @@ is found too. The remaining blind spot (a link wholly inside a closed environmen
 the checker (see RobotCollisionChecker).
 
 Distances are another matter. GJK's distance between two fcl.Convex shapes can exceed the true distance
-(python-fcl 0.7: 4% of the Panda's self pairs at random configurations by more than 1e-6 m, up to 9 cm;
-benchmarks/fcl_distance_accuracy.py), and a Convex against a triangle BVH by up to ~8e-5 m, while the
-continuous-time proof and the self-pair tables need lower bounds. So distances are taken between the
+(python-fcl 0.7: 4% of the Panda's self pairs by more than 1e-6 m, up to centimetres; a Convex against a
+triangle BVH by up to 3e-4 m in the proof's own queries near contact: benchmarks/fcl_distance_accuracy.py),
+while the continuous-time proof and the self-pair tables need lower bounds. So distances are taken between the
 links' surfaces (each hull also as a triangle BVH: exact triangle-triangle distances) against obstacles,
 and between two links as the hulls' support gap along GJK's witness direction (a lower bound whatever
 the direction), with the surfaces' distance where that gap falls short of GJK's value
-(hull_pair_distances). Surface distances suffice for proofs that start from configurations found free
-by the solid test above: the surfaces must meet before one solid can enter the other.
+(hull_pair_distances). Two BVHs' distance is exact: triangle-triangle distances in closed form, and the
+traversal prunes a node only where its bound is no nearer than the best found (no tolerance). Surface
+distances suffice for proofs that start from configurations found free by the solid test above: along a
+segment proven from a free waypoint the surfaces' distance stays positive, so no solid can have entered
+the other.
 """
 from __future__ import annotations
 
@@ -135,7 +138,8 @@ def hull_pair_distances(geometry: list[LinkGeometry], a: np.ndarray, b: np.ndarr
     caller's collide() decides). For any unit n, min over b's vertices of n . v - max over a's of n . v is
     at most the hulls' distance, and equals it along the nearest points' direction: so GJK's witness
     direction gives the bound, exact wherever GJK was right. Where the gap falls short of GJK's distance by
-    more than WITNESS_TRUST (GJK's answer doubtful), the hulls' surface distance (triangle BVHs) is used, or
+    more than max(WITNESS_TRUST, WITNESS_TRUST_SHARE x it) (GJK's answer doubtful), the hulls' surface distance
+    (triangle BVHs) is used, or
     0 where the solids touch after all. Computed in a's frame (b at its pose relative to a); moves the
     links' fcl objects."""
     a, b = np.asarray(a, dtype=np.int64).reshape(-1), np.asarray(b, dtype=np.int64).reshape(-1)

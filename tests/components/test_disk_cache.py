@@ -49,13 +49,17 @@ def test_self_pairs_and_pair_tables_from_disk_equal_computed(cache_dir, monkeypa
     from components.robot.model import RobotModel, RobotSpec
     from components.robot.presets import panda_config
 
+    from components.resources import Memo
+
     monkeypatch.setattr(self_collision, "_CACHE", {})
     monkeypatch.setattr(fast, "_TABLES", {})
+    monkeypatch.setattr(fast, "_TABLE_TENSORS", Memo("pair-table-tensors"))
     model = RobotModel(RobotSpec.from_config(panda_config()))
     computed = FastCollisionChecker(model, [])
     assert list(cache_dir.glob("self-pairs/*.json")) and list(cache_dir.glob("pair-tables/*.npz"))
     monkeypatch.setattr(self_collision, "_CACHE", {})  # a new process: memory empty, disk filled
     monkeypatch.setattr(fast, "_TABLES", {})
+    monkeypatch.setattr(fast, "_TABLE_TENSORS", Memo("pair-table-tensors"))
     loaded = FastCollisionChecker(model, [])
     assert loaded.exact.self_pairs.checked == computed.exact.self_pairs.checked
     assert loaded.exact.self_pairs.always == computed.exact.self_pairs.always

@@ -36,3 +36,33 @@ def test_ik_answer_does_not_depend_on_the_scene_key():
     assert (mixed["ok"] == np.concatenate([a["ok"][20:], a["ok"][:20]])).all()
     # A config without `ik.seed` (one written before version 3) means seed 0.
     assert (solve("scene-a", goals, {"ik": {"max_iterations": 60, "restarts": 8}})["q"].tobytes() == a["q"].tobytes())
+
+
+def test_a_scene_checker_is_kept_per_thread(monkeypatch):
+    """prune and plan_check of a scene share its checker in one thread; another thread (executor=threads) gets
+    its own, since a checker moves its fcl objects for every test."""
+    import threading
+
+    import components.collision as collision
+    import pipeline.stages as stages
+
+    class Geometry:
+        objects = []
+
+        def obstacle_parts(self):
+            return []
+
+        def object_meshes_world(self):
+            return []
+
+    monkeypatch.setattr(stages, "robot_model", lambda scene, device: object())
+    monkeypatch.setattr(stages, "scene_geometry", lambda scene: Geometry())
+    monkeypatch.setattr(collision, "RobotCollisionChecker", lambda model, meshes, object_frames=None: object())
+    scene = FakeArtifact("scene-of-the-thread-test", {}, {})
+    first = stages.collision_checker(scene)
+    assert stages.collision_checker(scene) is first
+    other = []
+    thread = threading.Thread(target=lambda: other.append(stages.collision_checker(scene)))
+    thread.start()
+    thread.join()
+    assert other and other[0] is not first

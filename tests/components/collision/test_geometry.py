@@ -16,12 +16,22 @@ def model():
     return RobotModel(RobotSpec.from_config(panda_config()))
 
 
-def _surface_distance(a, b, pose_a, pose_b) -> float:
+def _surface_distance(a, b, pose_a, pose_b, certify: bool = True) -> float:
     """Fresh triangle BVHs of two hulls: the least distance between points of their surfaces that FCL found
-    (so never below the true distance of two separated hulls)."""
+    (so never below the true distance of two separated hulls), checked to be no more than 1e-6 m above the
+    hulls' support gap along its own witness direction (a lower bound): so it is the distance, to 1e-6 m
+    (certify=False: one hull inside the other, whose surfaces' distance is not the solids')."""
     oa = fcl.CollisionObject(fcl_bvh(a.hull), fcl_transform(pose_a))
     ob = fcl.CollisionObject(fcl_bvh(b.hull), fcl_transform(pose_b))
-    return fcl.distance(oa, ob, fcl.DistanceRequest(), fcl.DistanceResult())
+    result = fcl.DistanceResult()
+    distance = fcl.distance(oa, ob, fcl.DistanceRequest(enable_nearest_points=True), result)
+    if certify and distance > 1e-3:
+        p, q = (np.asarray(x, dtype=np.float64) for x in result.nearest_points)
+        n = (q - p) / np.linalg.norm(q - p)
+        va = np.asarray(a.hull.vertices) @ pose_a[:3, :3].T + pose_a[:3, 3]
+        vb = np.asarray(b.hull.vertices) @ pose_b[:3, :3].T + pose_b[:3, 3]
+        assert (vb @ n).min() - (va @ n).max() >= distance - 1e-6
+    return distance
 
 
 def test_hull_pair_distances_are_tight_lower_bounds_of_the_panda_self_pairs(model):
@@ -52,7 +62,7 @@ def test_hull_pair_distances_see_a_hull_inside_another():
                 LinkGeometry.from_mesh("small", trimesh.creation.box((0.02, 0.02, 0.02)))]
     inside, outside = np.eye(4), np.eye(4)
     outside[:3, 3] = (0.3, 0.0, 0.0)
-    assert _surface_distance(geometry[0], geometry[1], np.eye(4), inside) > 0.05
+    assert _surface_distance(geometry[0], geometry[1], np.eye(4), inside, certify=False) > 0.05
     bounds = hull_pair_distances(geometry, np.array([0, 0]), np.array([1, 1]), np.stack([np.eye(4)] * 2),
                                  np.stack([inside, outside]))
     assert bounds[0] <= 0
