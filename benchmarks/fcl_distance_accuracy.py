@@ -215,7 +215,27 @@ def in_proof(run_dir: str, n_tasks: int) -> None:
         solid_of.update({id(g.bvh_object): g.fcl_object for g in self.exact.geometry})
         return exact_bound(self, q, kind, entity)
 
+    from components.collision.geometry import fcl_bvh, fcl_transform
+
+    pair_bound, self_rows, bvh_of = continuous.hull_pair_distances, [], {}
+
+    def watched_pairs(geometry, a, b, poses_a, poses_b):  # each self pair: GJK's Convex distance and bvh-bvh beside
+        out = pair_bound(geometry, a, b, poses_a, poses_b)
+        for i in range(len(a)):
+            ga, gb = geometry[a[i]], geometry[b[i]]
+            ta, tb = fcl_transform(poses_a[i]), fcl_transform(poses_b[i])
+            ga.fcl_object.setTransform(ta)
+            gb.fcl_object.setTransform(tb)
+            gjk = plain(ga.fcl_object, gb.fcl_object, fcl.DistanceRequest(), fcl.DistanceResult())
+            surfaces = [bvh_of.setdefault(k, fcl.CollisionObject(fcl_bvh(g.hull), fcl.Transform()))
+                        for k, g in ((a[i], ga), (b[i], gb))]
+            surfaces[0].setTransform(ta)
+            surfaces[1].setTransform(tb)
+            self_rows.append((gjk, out[i], plain(surfaces[0], surfaces[1], fcl.DistanceRequest(), fcl.DistanceResult())))
+        return out
+
     continuous.fcl, continuous.SegmentCertifier._exact_bound = Shim(), watched
+    continuous.hull_pair_distances = watched_pairs
     context = RunContext(device="cpu", num_threads=1, log_dir=None, work_dir=None)
     for task in StoredRun(run_dir).tasks("plan_check", limit=n_tasks):
         STAGES["plan_check"].fn(task.params, task.inputs, context)
@@ -224,6 +244,13 @@ def in_proof(run_dir: str, n_tasks: int) -> None:
     print(f"{run_dir}, {n_tasks} plan_check tasks: {len(r)} obstacle distances in the proof; the link Convex's "
           f"distance above the surfaces' by > 1e-6 m: {int((over > 1e-6).sum())}, > 1e-5 m: {int((over > 1e-5).sum())}, "
           f"> 1e-4 m (the proof's margin): {int((over > 1e-4).sum())}; largest {over.max() if over.size else 0:.2e} m")
+    r = np.array(self_rows).reshape(-1, 3)
+    apart = r[:, 2] > 0
+    gjk_over, bound_over = (r[apart, 0] - r[apart, 2]), (r[apart, 1] - r[apart, 2])
+    print(f"  and {len(r)} self-pair distances: GJK's Convex distance above bvh-bvh by > 1e-6 m: "
+          f"{int((gjk_over > 1e-6).sum())}, > 1e-4 m: {int((gjk_over > 1e-4).sum())}, largest "
+          f"{gjk_over.max() if gjk_over.size else 0:.2e} m; hull_pair_distances above it by > 1e-6 m: "
+          f"{int((bound_over > 1e-6).sum())}")
 
 
 if __name__ == "__main__":
