@@ -1,6 +1,6 @@
 """How many snap labels the continuous-time proof changes, against the discrete check at the waypoints.
 
-    python benchmarks/continuous_labels.py [--scenes standard box cluttered] [--seed 3] [--target 4000]
+    python benchmarks/continuous_labels.py [--scenes standard box cluttered] [--seed 3] [--target 4000] [--exact]
 
 Scenes: "standard" (tabletop, 3 objects, train scene --seed, 640x480, proposals capped at --target: the
 labelling benchmark's scene), "box" (+experiment=box_mugs) and "cluttered" (+experiment=varied_tabletop:
@@ -46,6 +46,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--target", type=int, default=4000)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--exact", action="store_true",
+                        help="also label each scene with collision=exact (FCL alone, its proof without the sphere "
+                             "bounds: tens of seconds a scene) and print whether its labels equal collision=fast's")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     from components.collision import RobotCollisionChecker
@@ -79,6 +82,14 @@ def main() -> None:
               f"{int(proven.reachable.sum())} | {int((proven.reachable != discrete.reachable).sum())} | "
               f"{int((codes == 2).sum())} | {int((codes == 3).sum())} | {stats['n_bisections']} | "
               f"{stats['n_exact_distances']} | {stats['seconds']:.3f} | {t1 - t0:.3f} -> {t2 - t1:.3f} |")
+        if args.exact:
+            t3 = time.perf_counter()
+            exact = snap_plan_check(checker.exact, q_start, ik.q, ik.ok, prune_gripper(checker.exact, proposals.pose),
+                                    SnapParams(max_joint_step=step, continuous=True))
+            same = all(np.array_equal(getattr(exact, k), getattr(proven, k))
+                       for k in ("reachable", "reason", "first_collision", "continuous"))
+            print(f"  {name}: collision=exact labels (reachable, reason, first collision, continuous code) identical "
+                  f"to collision=fast's: {same} ({time.perf_counter() - t3:.1f} s)")
 
 
 if __name__ == "__main__":
