@@ -82,8 +82,9 @@ class Memo:
 
 
 class WorkerResources:
-    """The process's memos by kind. Robot models are per thread (`per_thread`): a model carries torch state
-    that concurrent tasks of one process (executor=threads) should not share."""
+    """The process's memos by kind. Robot models and collision checkers are per thread (`per_thread`): a model
+    carries torch state and a checker moves its fcl objects, which concurrent tasks of one process
+    (executor=threads) should not share."""
 
     def __init__(self):
         self._memos: dict[str, Memo] = {}

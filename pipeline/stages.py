@@ -3,7 +3,6 @@
 The engine knows nothing of robots; the components know nothing of Dask or Zarr; this file is the seam."""
 from __future__ import annotations
 
-import threading
 import time
 
 import numpy as np
@@ -104,10 +103,11 @@ def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict 
         exact = collision_checker(scene, device, {"name": "exact"})
         return FastCollisionChecker(model, exact.environment, FastParams.from_dict(collision), exact=exact)
 
-    # per thread too: a checker moves its fcl objects for every test (setTransform, then collide or distance), so
-    # two tasks of one process (executor=threads, e.g. two planners of one scene in a sweep) must not share one
-    return RESOURCES.memo("collision-checkers", 4).get_or_build(
-        (scene.key, str(device), canonical_json(collision), threading.get_ident()), build)
+    # per thread, as robot models: a checker moves its fcl objects for every test (setTransform, then collide or
+    # distance), so two tasks of one process (executor=threads, e.g. two planners of one scene in a sweep) must
+    # not share one
+    return RESOURCES.per_thread("collision-checkers", 4).get_or_build(
+        (scene.key, str(device), canonical_json(collision)), build)
 
 
 # ---------------------------------------------------------------- per-scene stages (registration order = DAG order)

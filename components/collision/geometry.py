@@ -139,9 +139,8 @@ def hull_pair_distances(geometry: list[LinkGeometry], a: np.ndarray, b: np.ndarr
     at most the hulls' distance, and equals it along the nearest points' direction: so GJK's witness
     direction gives the bound, exact wherever GJK was right. Where the gap falls short of GJK's distance by
     more than max(WITNESS_TRUST, WITNESS_TRUST_SHARE x it) (GJK's answer doubtful), the hulls' surface distance
-    (triangle BVHs) is used, or
-    0 where the solids touch after all. Computed in a's frame (b at its pose relative to a); moves the
-    links' fcl objects."""
+    (triangle BVHs) is used, or 0 where the solids touch after all. Computed in a's frame (b at its pose
+    relative to a); moves the links' fcl objects."""
     a, b = np.asarray(a, dtype=np.int64).reshape(-1), np.asarray(b, dtype=np.int64).reshape(-1)
     n_rows = len(a)
     relative = np.linalg.inv(poses_a) @ poses_b  # [n, 4, 4] b in a's frame

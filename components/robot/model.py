@@ -277,23 +277,24 @@ class RobotModel:
         base_from = self.chain.forward_kinematics(self._full_q(q), frame_indices=self._fk_indices)
         return {name: self.world_from_base @ base_from[name].get_matrix() for name in self._fk_frames}
 
-    def start_poses(self) -> dict[str, Tensor]:
-        """fk_links at q_start ({link: [1, 4, 4]}), computed once per model: every checker and proof built for a
+    def _at_start(self, slot: str, compute):
+        """compute(q_start [1, dof]) once per model (again if q_start changed): every checker and proof built for a
         scene reads it (read-only)."""
-        cached = self.__dict__.get("_start_poses")
+        cached = self.__dict__.get(slot)
         if cached is None or not torch.equal(cached[0], self.q_start):
             with torch.no_grad():
-                cached = self._start_poses = (self.q_start.clone(), self.fk_links(self.q_start[None]))
+                cached = (self.q_start.clone(), compute(self.q_start[None]))
+            setattr(self, slot, cached)
         return cached[1]
+
+    def start_poses(self) -> dict[str, Tensor]:
+        """fk_links at q_start ({link: [1, 4, 4]}), computed once per model."""
+        return self._at_start("_start_poses", self.fk_links)
 
     def start_joint_origins(self) -> list[np.ndarray]:
         """[dof] world origins [3] float64 of the arm joints at q_start, computed once per model."""
-        cached = self.__dict__.get("_start_origins")
-        if cached is None or not torch.equal(cached[0], self.q_start):
-            with torch.no_grad():
-                _, _, origins = self._joint_frames(self.q_start[None], True)
-            cached = self._start_origins = (self.q_start.clone(), [o[0].double().cpu().numpy() for o in origins])
-        return cached[1]
+        return self._at_start("_start_origins", lambda q: [o[0].double().cpu().numpy()
+                                                            for o in self._joint_frames(q, True)[2]])
 
     def fk_stacked(self, q, links: list[str]) -> Tensor:
         """World poses of `links` stacked: [B, len(links), 4, 4]."""
