@@ -121,6 +121,25 @@ def test_the_depth_planner_baseline_scores_a_finished_run(smoke):
     assert "| depth path check, thickness 0.03, approach 0.2 |" in proc.stdout and "the run's model" in proc.stdout
 
 
+def test_the_label_cost_floor_splits_a_scenes_label_seconds(smoke):
+    """benchmarks/label_cost_floor.py times a run's ik, its checkers' builds apart from their tests, and plan_check's
+    labels with the proposals tiled, the proof on and off; a bad --tile is refused before anything runs."""
+    base, _, _ = smoke
+    cmd = [sys.executable, "benchmarks/label_cost_floor.py", str(base / "run1"), "--scenes", "2", "--ik-batch", "2"]
+    proc = subprocess.run([*cmd, "--tile", "1,2"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "2 scenes," in out and "2 scenes' goals in one call:" in out
+    assert "the scene's exact checker +" in out and "the scene's fast checker +" in out
+    tiled = [line for line in out.splitlines() if "plan_check's labels, proposals x" in line]
+    assert len(tiled) == 2 and "x1 " in tiled[0] and "x2 " in tiled[1]
+    assert all("with the continuous-time proof" in line and "without" in line for line in tiled)
+    grasps_per_s = int(out.split(" s a scene = ")[1].split(" grasps/s")[0])
+    assert grasps_per_s > 0
+    proc = subprocess.run([*cmd, "--tile", "0"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and "--tile '0'" in proc.stderr
+
+
 def test_the_path_channel_probe_scores_settings_on_a_finished_run(smoke):
     """benchmarks/path_channel_probe.py recomputes the path channels of a run's scenes for each setting given and
     scores a small per-proposal MLP over them on the test scenes: one line a setting, accuracies in percent."""
