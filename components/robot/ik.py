@@ -223,7 +223,9 @@ def solve_ik(model: RobotModel, targets, params: IKParams | None = None) -> IKRe
     rot_out = torch.full((m,), float("inf"), device=model.device, dtype=model.dtype)
     restarts = restart_starts(model, params)  # [restarts, dof]
     finite = torch.isfinite(targets.reshape(m, 16)).all(dim=1)
-    with torch.no_grad():
+    # inference mode, not only no_grad: no version counters or view tracking on the ~2,000 small ops of a solve, which
+    # are launch-bound (the ik stage ~20% faster, the same values; docs/benchmarks.md, session 34)
+    with torch.inference_mode():
         for begin in range(0, m, params.chunk_size):
             idx = torch.arange(begin, min(begin + params.chunk_size, m), device=model.device)
             idx = idx[finite[idx]]  # NaN targets stay unsolved
@@ -287,7 +289,7 @@ def solve_ik_multi(model: RobotModel, targets, k: int, params: IKParams | None =
     ok_out = torch.zeros((m, k), dtype=torch.bool, device=model.device)
     finite = torch.isfinite(targets.reshape(m, 16)).all(dim=1)
     per_chunk = max(1, params.chunk_size // k)
-    with torch.no_grad():
+    with torch.inference_mode():  # as solve_ik
         for begin in range(0, m, per_chunk):
             idx = torch.arange(begin, min(begin + per_chunk, m), device=model.device)
             idx = idx[finite[idx]]

@@ -8,7 +8,7 @@ import logging
 import dask
 
 from pipeline.engine.progress import StageProgress
-from pipeline.engine.task import TaskFailed
+from pipeline.engine.task import TaskFailed, native_thread_env, thread_counts
 
 log = logging.getLogger("pipeline.run")
 
@@ -45,7 +45,9 @@ def open_cluster(executor: dict):
                                        dashboard_address=dashboard if dashboard is not None else ":0",
                                        memory_limit=executor.get("memory_limit", "auto"),
                                        resources=executor.get("worker_resources") or None,
-                                       silence_logs=logging.WARNING)
+                                       silence_logs=logging.WARNING,
+                                       # each nanny's worker process: the native pools at its tasks' thread count
+                                       env=native_thread_env(thread_counts(executor)["threads_per_task"]))
             client = Client(cluster, timeout=timeout)
     except ExecutorError:
         raise

@@ -26,7 +26,8 @@ from pipeline.engine.plan import plan_tasks
 from pipeline.engine.progress import DaskProgress, StageProgress
 from pipeline.engine.stage import load_registry
 from pipeline.engine.store import Store
-from pipeline.engine.task import RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, local_workers, run_task, thread_counts, usable_cores
+from pipeline.engine.task import (RUN_SPECIFIC_SUFFIX, Runtime, TaskFailed, local_workers, native_thread_env, run_task,
+                                   thread_counts, usable_cores, worker_environment)
 
 # the names callers import from here (the CLI, the sweep, benchmarks, tests)
 __all__ = ["ExecutorError", "RUN_SPECIFIC_SUFFIX", "Runtime", "TaskFailed", "build_graph", "open_cluster",
@@ -202,8 +203,11 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
                       preload_queue, os.getpid()))
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
+    # the pool starts its worker processes on demand, inside get: they inherit the native pools' thread counts
+    spawn_env = worker_environment(native_thread_env(runtime.threads_per_task or 1)) if kind == "processes" \
+        else contextlib.nullcontext()
     try:
-        with _keep_streams(), callbacks:
+        with spawn_env, _keep_streams(), callbacks:
             return get(graph, "collect", pool=pool)
     finally:
         # When a task fails, dask raises at once while other tasks are still running: wait for them, so that

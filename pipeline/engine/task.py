@@ -51,6 +51,31 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+# Native thread pools that take their size from the environment when their library loads (numpy's and scipy's
+# OpenBLAS). Left alone, each worker process's pool has a thread per core, and those threads spin on the cores of
+# the other workers' tasks (the path stage in process: 0.16 s a task with 0.27 s of CPU, 0.15 s with 0.15 at one
+# thread; the main job cold 240 s against 217 s; docs/benchmarks.md, session 34). Worker processes get the task's
+# thread count instead, as torch gets it from the registry's thread hook.
+NATIVE_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS",)
+
+
+def native_thread_env(threads: int) -> dict[str, str]:
+    """NATIVE_THREAD_VARIABLES at `threads` for worker processes, less those this process's environment sets
+    already (the user's choice stands)."""
+    return {name: str(max(1, int(threads))) for name in NATIVE_THREAD_VARIABLES if name not in os.environ}
+
+
+@contextlib.contextmanager
+def worker_environment(env: dict[str, str]):
+    """os.environ with `env` added while worker processes start (they inherit it); restored on exit."""
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for name in env:
+            os.environ.pop(name, None)
+
+
 def local_workers(executor: dict) -> int:
     """Concurrent tasks of a local executor: `n_workers`, null meaning one per core for processes (one for
     the others: sync runs one task at a time, and threads share one interpreter's GIL)."""

@@ -12,7 +12,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 SCRIPT = r'''
-import json, sys
+import json, os, sys
+os.environ.pop("OPENBLAS_NUM_THREADS", None)  # the engine sets it for its worker processes
 from pipeline.engine.execute import Runtime, run_tasks
 from pipeline.engine.graph import Item, build_tasks
 from pipeline.engine.store import Store
@@ -30,7 +31,9 @@ total = Store(store_root).open("total", tasks[-1].key)
 print(json.dumps({"records": records, "sum": float(total["sum"][0]), "inputs": total.attrs["inputs_seen"],
                   "total_worker_modules": total.attrs["worker_modules"],
                   "item_worker_modules": sorted({m for t in tasks[:-1] for m in Store(store_root).open(t.stage, t.key).attrs["worker_modules"]}),
-                  "driver_modules": domain_modules()}))
+                  "driver_modules": domain_modules(),
+                  "item_native_threads": sorted({str(Store(store_root).open(t.stage, t.key).attrs["native_threads"]) for t in tasks[:-1]}),
+                  "driver_native_threads": os.environ.get("OPENBLAS_NUM_THREADS")}))
 '''
 
 
@@ -46,6 +49,25 @@ def test_a_toy_graph_runs_on_the_engine_without_the_application(tmp_path, execut
     records = out["records"]
     assert [r["stage"] for r in records] == ["numbers"] * 4 + ["total"]
     assert [r["item"] for r in records] == [0, 1, 2, 3, None] and {r["status"] for r in records} == {"computed"}
+    # worker processes start with numpy's BLAS pool at the task's thread count (1 here); the driver's environment is
+    # as it was (sync runs in the driver, whose pools were sized when it loaded them)
+    assert out["item_native_threads"] == (["1"] if executor == "processes" else ["None"])
+    assert out["driver_native_threads"] is None
+
+
+def test_worker_processes_native_thread_counts_leave_the_users_setting(monkeypatch):
+    from pipeline.engine import task
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    assert task.native_thread_env(2) == {"OPENBLAS_NUM_THREADS": "2"}
+    assert task.native_thread_env(0) == {"OPENBLAS_NUM_THREADS": "1"}
+    with task.worker_environment(task.native_thread_env(3)):
+        import os
+
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
+    assert "OPENBLAS_NUM_THREADS" not in os.environ
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")  # the user's choice stands
+    assert task.native_thread_env(1) == {}
 
 
 def test_the_engine_package_imports_nothing_of_the_application():

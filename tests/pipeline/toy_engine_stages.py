@@ -1,6 +1,7 @@
 """A two-stage toy application on the engine alone (tests/pipeline/test_engine.py): numbers per item, summed."""
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
@@ -19,7 +20,8 @@ def domain_modules() -> list[str]:
 @TOY.register("numbers", "1", reads=("scale",))
 def numbers(params, inputs, context):
     return StageOutput({"v": np.arange(4, dtype=np.float64) * params["scale"] + params["offset"]},
-                       {"worker_modules": domain_modules()})
+                       {"worker_modules": domain_modules(),
+                        "native_threads": os.environ.get("OPENBLAS_NUM_THREADS")})  # what its worker process got
 
 
 @TOY.register("total", "1", reads=(), inputs=("numbers@odd", "numbers@even"), per_item=False)
