@@ -54,8 +54,8 @@ def usable_cores() -> int:
 # Native thread pools that take their size from the environment when their library loads (numpy's and scipy's
 # OpenBLAS). Left alone, each worker process's pool has a thread per core, and those threads spin on the cores of
 # the other workers' tasks (the path stage in process: 0.16 s a task with 0.27 s of CPU, 0.15 s with 0.15 at one
-# thread; the main job cold 240 s against 217 s; docs/benchmarks.md, session 34). Worker processes get the task's
-# thread count instead, as torch gets it from the registry's thread hook.
+# thread; beside another task, both 10-26% faster with one; docs/benchmarks.md, session 34). Worker processes get
+# the task's thread count instead, as torch gets it from the registry's thread hook.
 NATIVE_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS",)
 
 
