@@ -52,7 +52,7 @@ def main() -> None:
     from components.resources import RESOURCES
     from components.robot.ik import IKParams, solve_ik
     from pipeline.engine.stage import RunContext
-    from pipeline.stages import STAGES, build_collision_checker, canonical_json, ik_restart_seed, robot_model
+    from pipeline.stages import STAGES, collision_checker, ik_restart_seed, robot_model
 
     torch.set_num_threads(1)
     context = RunContext(device="cpu", num_threads=1, log_dir=None, work_dir=None)
@@ -84,24 +84,21 @@ def main() -> None:
         started = time.perf_counter()
         STAGES["ik"].fn(ik.params, ik.inputs, context)
         parts["ik"].append(time.perf_counter() - started)
-        checkers.clear()
+        checkers.clear()  # the scene's checkers built afresh, through the stages' own memo
         started = time.perf_counter()
-        exact = build_collision_checker(scene, context.device, {"name": "exact"})
+        collision_checker(scene, context.device, {"name": "exact"})
         parts["exact_build"].append(time.perf_counter() - started)
-        checkers.put((scene.key, str(context.device), canonical_json({"name": "exact"})), exact)
         started = time.perf_counter()
         STAGES["prune"].fn(prune.params, prune.inputs, context)
         parts["prune"].append(time.perf_counter() - started)
         started = time.perf_counter()
-        fast = build_collision_checker(scene, context.device, collision)
+        fast = collision_checker(scene, context.device, collision)
         parts["fast_build"].append(time.perf_counter() - started)
-        checkers.put((scene.key, str(context.device), canonical_json(collision)), fast)
         started = time.perf_counter()
         STAGES["plan_check"].fn(plan.params, plan.inputs, context)
         parts["plan_check"].append(time.perf_counter() - started)
         if len(checkers) != 2:
-            raise SystemExit("the stages built a checker of their own: the cache keys above no longer match "
-                             "pipeline/stages.collision_checker's")
+            raise SystemExit("prune or plan_check built a checker of its own: the timings above would hold a build")
         q = np.asarray(plan.inputs["ik"]["q"], dtype=np.float32)
         ok = np.asarray(plan.inputs["ik"]["ok"], dtype=bool)
         pruned = np.asarray(plan.inputs["prune"]["gripper_in_collision"], dtype=bool)

@@ -81,35 +81,33 @@ def robot_model(scene: ArtifactView, device: str = "cpu"):
 def collision_checker(scene: ArtifactView, device: str = "cpu", collision: dict | None = None):
     """The checker `collision` names: exact (FCL on the meshes) or fast (spheres + distance field in front
     of the exact one; identical results). The last few are kept per process and thread: prune and plan_check of
-    one scene share one (its distance field and sphere fits are the expensive part)."""
+    one scene share one (its distance field and sphere fit are the expensive part)."""
+    from components.collision import RobotCollisionChecker
+    from components.collision.fast import FastCollisionChecker, FastParams
+
     collision = collision or {"name": "exact"}
     name = collision.get("name", "exact")
     if name not in ("exact", "fast"):
         raise ValueError(f"collision={name!r} is not one of exact, fast")
+    def build():
+        model = robot_model(scene, device)
+        if name == "exact":  # the objects' BVHs in their own frames: built once per process and corpus object
+            from components.collision.objects import ObjectFrame
+
+            geometry = scene_geometry(scene)
+            obstacle = geometry.obstacle_parts()  # tabletop, box: one part, the mesh
+            objects = [ObjectFrame(o.vertices, o.faces, o.world_from_object) for o in geometry.objects]
+            frames = [None] * len(obstacle) + [f if f.rigid else None for f in objects]  # else the posed copy's
+            return RobotCollisionChecker(model, obstacle + geometry.object_meshes_world(), object_frames=frames)
+        # in front of the scene's exact checker, built once (prune has usually built it already), on its meshes
+        exact = collision_checker(scene, device, {"name": "exact"})
+        return FastCollisionChecker(model, exact.environment, FastParams.from_dict(collision), exact=exact)
+
     # per thread, as robot models: a checker moves its fcl objects for every test (setTransform, then collide or
     # distance), so two tasks of one process (executor=threads, e.g. two planners of one scene in a sweep) must
     # not share one
     return RESOURCES.per_thread("collision-checkers", 4).get_or_build(
-        (scene.key, str(device), canonical_json(collision)), lambda: build_collision_checker(scene, device, collision))
-
-
-def build_collision_checker(scene: ArtifactView, device: str, collision: dict):
-    """A new checker of the scene (collision_checker keeps it; benchmarks/label_cost_floor.py times it): exact,
-    or fast in front of the scene's exact checker (collision_checker's, which prune has usually built already)."""
-    from components.collision import RobotCollisionChecker
-    from components.collision.fast import FastCollisionChecker, FastParams
-
-    model = robot_model(scene, device)
-    if collision.get("name", "exact") == "exact":  # the objects' BVHs in their own frames: once per process and object
-        from components.collision.objects import ObjectFrame
-
-        geometry = scene_geometry(scene)
-        obstacle = geometry.obstacle_parts()  # tabletop, box: one part, the mesh
-        objects = [ObjectFrame(o.vertices, o.faces, o.world_from_object) for o in geometry.objects]
-        frames = [None] * len(obstacle) + [f if f.rigid else None for f in objects]  # else the posed copy's
-        return RobotCollisionChecker(model, obstacle + geometry.object_meshes_world(), object_frames=frames)
-    exact = collision_checker(scene, device, {"name": "exact"})
-    return FastCollisionChecker(model, exact.environment, FastParams.from_dict(collision), exact=exact)
+        (scene.key, str(device), canonical_json(collision)), build)
 
 
 # ---------------------------------------------------------------- per-scene stages (registration order = DAG order)

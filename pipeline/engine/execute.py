@@ -204,7 +204,7 @@ def _run_graph(tasks: list[Task], runtime: Runtime, executor: dict, progress: St
     else:
         raise ValueError(f"executor={kind!r} is not one of threads, processes, sync, distributed")
     # the pool starts its worker processes on demand, inside get: they inherit the native pools' thread counts
-    spawn_env = worker_environment(native_thread_env(runtime.threads_per_task or 1)) if kind == "processes" \
+    spawn_env = worker_environment(native_thread_env(runtime.threads_per_task)) if kind == "processes" \
         else contextlib.nullcontext()
     try:
         with spawn_env, _keep_streams(), callbacks:

@@ -56,14 +56,14 @@ def test_a_toy_graph_runs_on_the_engine_without_the_application(tmp_path, execut
 
 
 def test_worker_processes_native_thread_counts_leave_the_users_setting(monkeypatch):
+    import os
+
     from pipeline.engine import task
 
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     assert task.native_thread_env(2) == {"OPENBLAS_NUM_THREADS": "2"}
     assert task.native_thread_env(0) == {"OPENBLAS_NUM_THREADS": "1"}
     with task.worker_environment(task.native_thread_env(3)):
-        import os
-
         assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
     assert "OPENBLAS_NUM_THREADS" not in os.environ
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")  # the user's choice stands
